@@ -1,0 +1,204 @@
+"""``limen``: evolve interfaces, score one interface, show a run, list tasks."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+BUDGET_FLAGS = ("cascade_steps", "full_steps", "cascade_threshold", "seeds", "num_envs",
+                "num_steps", "eval_episodes", "chunks")
+
+
+def _add_budget_flags(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("budget (defaults: the task's own)")
+    for name in BUDGET_FLAGS:
+        kind = float if name == "cascade_threshold" else int
+        g.add_argument("--" + name.replace("_", "-"), type=kind, default=None)
+
+
+def _budget_overrides(args) -> dict:
+    return {k: getattr(args, k) for k in BUDGET_FLAGS if getattr(args, k) is not None}
+
+
+def cmd_evolve(args) -> int:
+    from rich.console import Console
+
+    from limen.display import Progress
+    from limen.evolve import Evolution, Settings
+    from limen.store import RunStore
+
+    console = Console()
+    store = RunStore(args.out)
+    if store.exists() and not args.resume:
+        console.print(f"[red]{args.out} already holds a run[/]: pass --resume to continue it, "
+                      "or choose another --out")
+        return 2
+    if args.resume and store.exists():
+        saved = store.settings()
+        saved.pop("created", None)
+        settings = Settings(**saved)
+        if args.iterations is not None:
+            settings.iterations = args.iterations
+    else:
+        settings = Settings(task=args.task, mutator=args.mutator,
+                            iterations=10 if args.iterations is None else args.iterations,
+                            seed=args.seed, budget=_budget_overrides(args),
+                            seconds=args.seconds, memory_mb=args.memory_mb)
+    progress = Progress(settings.iterations + 1, console)
+    try:
+        evo = Evolution(settings, store, on_event=progress)
+        best = evo.run()
+    except (ValueError, KeyboardInterrupt) as e:
+        progress.close()
+        if isinstance(e, KeyboardInterrupt):
+            console.print("stopped; finished candidates are saved: rerun with --resume")
+            return 130
+        console.print(f"[red]error:[/] {e}")
+        return 2
+    progress.close()
+    if best is None:
+        console.print("[red]no candidate trained successfully[/]")
+        return 1
+    default = next((r for r in evo.records if r["iteration"] == 0 and r.get("ok")), None)
+    base = f" (default interface {default['fitness']:.3f})" if default else ""
+    console.print(f"[bold]best success {best['fitness']:.3f}[/] by {best['id']}{base}; "
+                  f"exported to {store.root / 'best_interface.py'}")
+    return 0
+
+
+def cmd_eval(args) -> int:
+    from limen.evaluate import evaluate_interface
+    from limen.program import Interface
+    from limen.task import load_task
+
+    try:
+        task = load_task(args.task)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    path = Path(args.interface)
+    if not path.is_file():
+        print(f"error: interface file not found: {path}", file=sys.stderr)
+        return 2
+    text = path.read_text()
+    reward = Path(args.reward).read_text() if args.reward else text
+    budget = task.budget._replace(**_budget_overrides(args))
+    if not args.no_sandbox:
+        from limen.sandbox import Limits, Worker
+
+        with Worker(Limits(args.seconds, args.memory_mb)) as w:
+            out = w.run("limen.evolve:evaluate_job",
+                        {"task": args.task, "observation": text, "reward": reward,
+                         "budget": _budget_overrides(args), "ppo": {}, "seed": args.seed})
+        if not out.ok:
+            print(f"error: training failed in the sandbox ({out.kind}): {out.error}",
+                  file=sys.stderr)
+            return 3
+        result = out.value
+    else:
+        result = evaluate_interface(task, Interface(text, reward), budget, seed=args.seed)
+    if args.json:
+        print(json.dumps(result))
+    if not result["ok"]:
+        rejected = result.get("obs_dim") is None
+        what = "rejected" if rejected else "training failed"
+        print(f"error: interface {what} at stage '{result['stage']}': {result['error']}",
+              file=sys.stderr)
+        return 2 if rejected else 3
+    if not args.json:
+        seeds = ", ".join(f"{s:.3f}" for s in result["per_seed"])
+        t = result["timings"]
+        print(f"{task.name}: success {result['fitness']:.3f} (per seed {seeds}) after "
+              f"{result['steps_per_seed']} steps per seed, stage {result['stage']}; "
+              f"obs dim {result['obs_dim']}, reward nodes {result['reward_nodes']}; "
+              f"compile {t.get('compile_s', 0):.1f}s, run {t.get('run_s', 0):.1f}s")
+        for note in result["notes"]:
+            print(f"note: {note}")
+    return 0
+
+
+def cmd_show(args) -> int:
+    from rich.console import Console
+
+    from limen.archive import Archive
+    from limen.display import archive_table, candidates_table
+    from limen.store import RunStore
+
+    store = RunStore(args.run)
+    if not store.exists():
+        print(f"error: no run at {args.run}", file=sys.stderr)
+        return 2
+    records = store.load()
+    archive = Archive()
+    for r in records:
+        if r.get("ok") and r.get("obs_dim") is not None:
+            archive.add(r)
+    console = Console(width=max(Console().width, 140))
+    settings = store.settings()
+    console.print(f"run {args.run}: task {settings['task']}, mutator {settings['mutator']}, "
+                  f"{len(records)} candidates")
+    console.print(candidates_table(records))
+    console.print(archive_table(archive))
+    stats = archive.stats()
+    console.print(f"elites {stats['elites']}/{stats['cells']}, best {stats['best']}, "
+                  f"QD score {stats['qd_score']:.3f}")
+    return 0
+
+
+def cmd_tasks(args) -> int:
+    from limen.task import list_tasks, load_task
+
+    for name in sorted(list_tasks()):
+        t = load_task(name)
+        b = t.budget
+        print(f"{name:20s} {t.description.splitlines()[0]}\n{'':20s} budget: cascade "
+              f"{b.cascade_steps:,} / full {b.full_steps:,} steps x {b.seeds} seeds, "
+              f"threshold {b.cascade_threshold}")
+    return 0
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="limen", description=__doc__)
+    sub = p.add_subparsers(dest="cmd", required=True)
+
+    e = sub.add_parser("evolve", help="run an evolution")
+    e.add_argument("--task", default="gridworld-easy")
+    e.add_argument("--iterations", type=int, default=None, help="mutations after the default (10)")
+    e.add_argument("--mutator", default="offline")
+    e.add_argument("--out", required=True, help="run directory")
+    e.add_argument("--resume", action="store_true", help="continue the run in --out")
+    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--seconds", type=float, default=900.0, help="time limit per candidate")
+    e.add_argument("--memory-mb", type=int, default=8192, help="memory limit per candidate")
+    _add_budget_flags(e)
+    e.set_defaults(fn=cmd_evolve)
+
+    v = sub.add_parser("eval", help="train and score one interface")
+    v.add_argument("--task", required=True)
+    v.add_argument("--interface", required=True, help=".py defining get_observation and "
+                                                      "compute_reward (or only the former with --reward)")
+    v.add_argument("--reward", default=None, help="separate .py defining compute_reward")
+    v.add_argument("--seed", type=int, default=0)
+    v.add_argument("--json", action="store_true")
+    v.add_argument("--no-sandbox", action="store_true",
+                   help="run in this process instead of a limited worker (trusted code only)")
+    v.add_argument("--seconds", type=float, default=900.0)
+    v.add_argument("--memory-mb", type=int, default=8192)
+    _add_budget_flags(v)
+    v.set_defaults(fn=cmd_eval)
+
+    s = sub.add_parser("show", help="summarise a run directory")
+    s.add_argument("run")
+    s.set_defaults(fn=cmd_show)
+
+    t = sub.add_parser("tasks", help="list the tasks")
+    t.set_defaults(fn=cmd_tasks)
+
+    args = p.parse_args(argv)
+    return args.fn(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

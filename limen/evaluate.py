@@ -1,0 +1,125 @@
+"""Score one interface on one task: check it, train it, measure success.
+
+This is the function the sandboxed worker runs for every candidate, and the one
+``limen eval`` runs. Fitness is the task's trajectory-level success rate, mean over
+seeds, never the evolved reward.
+"""
+
+from __future__ import annotations
+
+import time
+import traceback
+from functools import lru_cache
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from limen.ppo import PPOConfig, compile_trainer, make_trainer
+from limen.program import Interface, Rejected, check_interface
+from limen.task import Budget, Task
+
+
+@lru_cache(maxsize=8)
+def _transitions_cached(task_name: str, envs: int, steps: int, seed: int):
+    from limen.task import load_task
+    return sample_transitions(load_task(task_name), envs, steps, seed)
+
+
+def sample_transitions(task: Task, envs: int = 8, steps: int = 24, seed: int = 0):
+    """Real (state, action, next_state) triples from random-action rollouts."""
+
+    def run(key):
+        k_reset, k_roll = jax.random.split(key)
+        state = task.reset(k_reset)
+
+        def body(carry, key):
+            state = carry
+            k_act, k_step, k_reset = jax.random.split(key, 3)
+            if task.discrete:
+                action = jax.random.randint(k_act, (), 0, task.num_actions)
+            else:
+                action = jax.random.uniform(k_act, (task.action_dim,), minval=-1, maxval=1)
+            out = task.step(k_step, state, action)
+            nxt = jax.tree.map(lambda a, b: jnp.where(out.done, a, b), task.reset(k_reset),
+                               out.state)
+            return nxt, (state, action, out.state)
+        _, traj = jax.lax.scan(body, state, jax.random.split(k_roll, steps))
+        return traj
+
+    traj = jax.jit(jax.vmap(run))(jax.random.split(jax.random.key(seed), envs))
+    return jax.tree.map(lambda x: x.reshape((envs * steps,) + x.shape[2:]), traj)
+
+
+def check(task: Task, interface: Interface):
+    states, actions, nexts = _transitions(task)
+    return check_interface(interface, task.constants, states, actions, nexts)
+
+
+def _transitions(task: Task):
+    try:
+        return _transitions_cached(task.name, 8, 24, 0)
+    except ValueError:  # a task loaded from a file path is not in the registry
+        return sample_transitions(task)
+
+
+def evaluate_interface(task: Task, interface: Interface, budget: Budget | None = None,
+                       cfg: PPOConfig = PPOConfig(), seed: int = 0, progress=None) -> dict:
+    """Check, then train all seeds through the cascade and, if it passes, the full budget.
+
+    Returns a JSON-ready dict. A rejected or failed candidate is a result with
+    ``ok: False``, its ``stage`` and ``error``; this function does not raise for them.
+    """
+    budget = budget or task.budget
+    say = progress or (lambda **kw: None)
+    t0 = time.perf_counter()
+    out = {"ok": False, "stage": "check", "error": None, "obs_dim": None, "reward_nodes": None,
+           "fitness": 0.0, "per_seed": [], "curves": [], "notes": [], "timings": {}}
+    say(stage="check")
+    try:
+        checked = check(task, interface)
+    except Rejected as e:
+        out.update(stage=e.stage, error=e.message)
+        out["timings"]["check_s"] = time.perf_counter() - t0
+        return out
+    out.update(obs_dim=checked.obs_dim, reward_nodes=checked.reward_nodes, notes=checked.notes)
+    out["timings"]["check_s"] = time.perf_counter() - t0
+
+    stage = "compile"
+    try:
+        say(stage="compile")
+        trainer = make_trainer(task, checked.get_observation, checked.compute_reward,
+                               checked.obs_dim, budget, cfg)
+        keys = jax.random.split(jax.random.key(seed), budget.seeds)
+        _, advance, runner, compile_s = compile_trainer(trainer, keys)
+        out["timings"]["compile_s"] = compile_s
+        run_t0 = time.perf_counter()
+        per_seed = np.zeros(budget.seeds)
+        for chunk in range(trainer.chunks):
+            stage = "cascade" if chunk < trainer.cascade_chunks else "full"
+            say(stage=stage, chunk=chunk + 1, chunks=trainer.chunks)
+            runner, m = advance(runner)
+            m = {k: np.asarray(v).tolist() for k, v in m.items()}
+            m["steps"] = (chunk + 1) * trainer.steps_per_chunk
+            out["curves"].append(m)
+            per_seed = np.asarray(m["eval_success"])
+            if chunk + 1 == trainer.cascade_chunks and trainer.cascade_chunks < trainer.chunks:
+                if per_seed.mean() < budget.cascade_threshold:
+                    out.update(stage="cascade", ok=True, fitness=float(per_seed.mean()),
+                               per_seed=per_seed.tolist(), passed_cascade=False)
+                    break
+        else:
+            out.update(stage="full", ok=True, fitness=float(per_seed.mean()),
+                       per_seed=per_seed.tolist(), passed_cascade=True)
+        out["timings"]["run_s"] = time.perf_counter() - run_t0
+        out["steps_per_seed"] = out["curves"][-1]["steps"]
+    except Exception as e:  # a candidate that breaks training is a result, not a crash
+        out.update(ok=False, stage=stage, error=f"{type(e).__name__}: {e}",
+                   trace=traceback.format_exc(limit=6)[-4000:])
+    out["timings"]["total_s"] = time.perf_counter() - t0
+    last = out["curves"][-1] if out["curves"] else {}
+    if last and max(last.get("nonfinite_obs", [0])) > 0:
+        out["notes"].append("get_observation gave NaN/inf during training (replaced by 0)")
+    if last and max(last.get("nonfinite_reward", [0])) > 0:
+        out["notes"].append("compute_reward gave NaN/inf during training (replaced by 0)")
+    return out

@@ -1,0 +1,37 @@
+"""The mutator interface: a parent and its context in, a new interface out."""
+
+from __future__ import annotations
+
+import random
+from dataclasses import dataclass, field
+from typing import NamedTuple, Protocol
+
+from limen.program import Interface
+from limen.task import Task
+
+
+@dataclass
+class MutationContext:
+    task: Task
+    parent: dict  # a candidate record: id, interface, fitness, per_seed, curves, ...
+    top: list = field(default_factory=list)  # best records in the archive
+    diverse: list = field(default_factory=list)  # records from other archive cells
+    failures: list = field(default_factory=list)  # recent failed records (stage, error, trace)
+    rng: random.Random = field(default_factory=random.Random)
+    iteration: int = 0
+
+
+class Proposal(NamedTuple):
+    interface: Interface
+    note: str  # one line saying what changed, for logs and reports
+    meta: dict = {}  # mutator-specific details stored with the candidate
+
+
+class Mutator(Protocol):
+    name: str
+
+    def propose(self, ctx: MutationContext) -> Proposal: ...
+
+
+def record_interface(record: dict) -> Interface:
+    return Interface(record["observation"], record["reward"])

@@ -1,0 +1,243 @@
+"""Observation features and reward terms for XLand-MiniGrid tasks, as source text.
+
+A genome names features and weighted reward terms; :func:`render` turns it into one
+program defining both ``get_observation`` and ``compute_reward``. The task's
+``offline`` hints say which objects matter: ``pick`` (to pick up), ``carry`` (what
+the pocket then holds), ``target`` (to put it next to; None when holding is the
+goal) and ``others`` (distractors).
+"""
+
+from __future__ import annotations
+
+import json
+
+from tasks._xland import COLOR_IDS, TILE_IDS
+
+# name -> (dimension formula, code). ``{k}`` is a view size, ``{role}`` an object.
+VIEW_SIZES = (3, 5, 7)
+
+
+def _obj(hints, role):
+    pair = hints.get(role)
+    return None if pair is None else (TILE_IDS[pair[0]], COLOR_IDS[pair[1]])
+
+
+def roles(hints) -> list[str]:
+    out = ["pick"]
+    if hints.get("target"):
+        out.append("target")
+    out += [f"other{i}" for i in range(len(hints.get("others", [])))]
+    return out
+
+
+def feature_names(hints) -> list[str]:
+    names = ["pos", "dir", "pocket", "front", "step", "phase", "aim_ego", "aim_dist",
+             "aim_flags"]
+    names += [f"view{k}" for k in VIEW_SIZES] + [f"seen{k}" for k in VIEW_SIZES]
+    for role in roles(hints):
+        names += [f"obj_{role}", f"rel_{role}", f"ego_{role}", f"dist_{role}"]
+    if hints.get("target"):
+        names.append("pair")
+    return names
+
+
+def reward_terms(hints) -> dict[str, float]:
+    """Term -> weight a newly added term starts with."""
+    terms = {"sparse": 1.0, "success": 1.0, "approach": 0.1, "adjacent": 0.1, "facing": 0.1,
+             "step": 0.005}
+    if hints.get("target"):
+        terms.update(pickup=0.5, drop=0.5)
+    return terms
+
+
+def default_genome() -> dict:
+    """The task's default interface, as a genome: the 7x7 view and the sparse reward."""
+    return {"obs": ["view7"], "reward": {"sparse": 1.0}}
+
+
+def _feature_code(name: str) -> str:
+    if name.startswith("view"):
+        return f"_view(state, {int(name[4:])})"
+    if name.startswith("seen"):
+        return f"_seen(state, {int(name[4:])})"
+    fixed = {
+        "pos": "_agent(state) / (SIZE - 1)",
+        "dir": "jax.nn.one_hot(state.agent.direction, 4)",
+        "pocket": "jnp.stack([state.agent.pocket[0] / 12.0, state.agent.pocket[1] / 11.0, "
+                  "_holding(state)])",
+        "front": "_front_features(state)",
+        "step": "state.step_num / MAX_STEPS",
+        "phase": "jnp.stack([_holding(state), 1.0 - _holding(state)])",
+        "aim_ego": "_ego(state, _aim(state)) / SIZE",
+        "aim_dist": "_dist(state) / (2 * SIZE)",
+        "aim_flags": "_flags(state, _aim(state))",
+        "pair": "(_locate(state.grid, TARGET)[0] - _locate(state.grid, PICK)[0]) / SIZE",
+    }
+    if name in fixed:
+        return fixed[name]
+    kind, role = name.split("_", 1)
+    obj = {"pick": "PICK", "target": "TARGET"}.get(role, f"OTHERS[{role[5:] or 0}]")
+    loc = f"_locate(state.grid, {obj})"
+    return {
+        "obj": f"jnp.append({loc}[0] / (SIZE - 1), {loc}[1])",
+        "rel": f"({loc}[0] - _agent(state)) / SIZE",
+        "ego": f"_ego(state, {loc}[0]) / SIZE",
+        "dist": f"jnp.sum(jnp.abs({loc}[0] - _agent(state)))[None] / (2 * SIZE)",
+    }[kind]
+
+
+def _term_code(name: str, w: float) -> str:
+    return {
+        "sparse": f"{w!r} * jnp.where(met, 1.0 - 0.9 * next_state.step_num / MAX_STEPS, 0.0)",
+        "success": f"{w!r} * met",
+        "approach": f"{w!r} * same * (d0 - d1)",
+        "adjacent": f"{w!r} * same * ((d1 <= 1) & (d0 > 1))",
+        "facing": f"{w!r} * same * (_facing(next_state) & ~_facing(state))",
+        "pickup": f"{w!r} * (_holding(next_state) > _holding(state))",
+        "drop": f"-{w!r} * (_holding(next_state) < _holding(state)) * ~met",
+        "step": f"-{w!r}",
+    }[name]
+
+
+_PREAMBLE = '''\
+import jax
+import jax.numpy as jnp
+
+PICK = {pick}  # the object to pick up (tile, colour)
+CARRY = {carry}  # what the pocket holds once it is picked up
+TARGET = {target}  # put CARRY down next to this{no_target}
+OTHERS = {others}  # distractors
+DIRS = jnp.array([[-1, 0], [0, 1], [1, 0], [0, -1]])
+SIZE = float(max(H, W))
+
+
+def _is(cell, obj):
+    return (cell[..., 0] == obj[0]) & (cell[..., 1] == obj[1])
+
+
+def _locate(grid, obj):
+    mask = _is(grid, obj)
+    count = jnp.sum(mask)
+    ys, xs = jnp.indices(mask.shape)
+    pos = jnp.stack([jnp.sum(ys * mask), jnp.sum(xs * mask)]) / jnp.maximum(count, 1)
+    return pos.astype(jnp.float32), (count > 0).astype(jnp.float32)
+
+
+def _agent(state):
+    return state.agent.position.astype(jnp.float32)
+
+
+def _holding(state):
+    return _is(state.agent.pocket, CARRY).astype(jnp.float32)
+
+
+def _front(state):
+    cell = jnp.clip(state.agent.position + DIRS[state.agent.direction], 0, jnp.array([H - 1, W - 1]))
+    return cell, state.grid[cell[0], cell[1]]
+
+
+def _aim(state):
+    # Where to go now: the object while the pocket is empty, the target once carrying it.
+{aim_body}
+
+
+def _dist(state):
+    return jnp.sum(jnp.abs(_aim(state) - _agent(state)))
+
+
+def _ego(state, pos):
+    # (forward, right) offset of pos in the agent's own frame
+    rel = pos - _agent(state)
+    fwd = DIRS[state.agent.direction]
+    right = DIRS[(state.agent.direction + 1) % 4]
+    return jnp.stack([jnp.dot(rel, fwd), jnp.dot(rel, right)])
+
+
+def _flags(state, pos):
+    rel = pos - _agent(state)
+    return jnp.stack([rel[0] < 0, rel[0] > 0, rel[1] < 0, rel[1] > 0]).astype(jnp.float32)
+
+
+def _view(state, k):
+    grid = jnp.pad(state.grid, ((k, k), (k, k), (0, 0)))
+    y, x, d = state.agent.position[0] + k, state.agent.position[1] + k, state.agent.direction
+    corners = jnp.array([[y - k + 1, x - k // 2], [y - k // 2, x], [y, x - k // 2],
+                         [y - k // 2, x - k + 1]])
+    view = jax.lax.dynamic_slice(grid, (corners[d, 0], corners[d, 1], 0), (k, k, 2))
+    view = jnp.stack([view, jnp.rot90(view, 1), jnp.rot90(view, 2), jnp.rot90(view, 3)])[d]
+    return view
+
+
+def _seen(state, k):
+    view = _view(state, k)
+    return jnp.stack([_is(view, PICK), _is(view, {seen_second}), view[..., 0] == WALL], -1)
+
+
+def _front_features(state):
+    _, cell = _front(state)
+    return jnp.stack([cell[0] / 12.0, cell[1] / 11.0, _is(cell, PICK), _is(cell, {seen_second}),
+                      cell[0] == FLOOR]).astype(jnp.float32)
+
+
+def _facing(state):
+    # Facing what to act on now: the object to pick up, or a free cell next to the target.
+{facing_body}
+
+
+def _met(state, action, next_state):
+    # The task's goal, as the environment checks it.
+{met_body}
+'''
+
+_AIM_HOLD = "    return _locate(state.grid, PICK)[0]"
+_AIM_NEAR = """    pick, _ = _locate(state.grid, PICK)
+    target, _ = _locate(state.grid, TARGET)
+    return jnp.where(_holding(state) > 0, target, pick)"""
+_FACING_HOLD = """    _, cell = _front(state)
+    return _is(cell, PICK)"""
+_FACING_NEAR = """    pos, cell = _front(state)
+    around = state.grid[jnp.clip(pos[0] + DIRS[:, 0], 0, H - 1), jnp.clip(pos[1] + DIRS[:, 1], 0, W - 1)]
+    free_by_target = (cell[0] == FLOOR) & jnp.any(_is(around, TARGET))
+    return jnp.where(_holding(state) > 0, free_by_target, _is(cell, PICK))"""
+_MET_HOLD = "    return (action == 3) & _is(next_state.agent.pocket, PICK)"
+_MET_NEAR = """    pos, cell = _front(next_state)
+    grid = next_state.grid
+    around = grid[jnp.clip(pos[0] + DIRS[:, 0], 0, H - 1), jnp.clip(pos[1] + DIRS[:, 1], 0, W - 1)]
+    near = (_is(cell, CARRY) & jnp.any(_is(around, TARGET))) | (
+        _is(cell, TARGET) & jnp.any(_is(around, CARRY)))
+    return (action == 4) & near"""
+
+
+def render(genome: dict, hints: dict) -> str:
+    near = bool(hints.get("target"))
+    others = tuple(_obj({"o": o}, "o") for o in hints.get("others", []))
+    head = _PREAMBLE.format(
+        pick=_obj(hints, "pick"), carry=_obj(hints, "carry"), target=_obj(hints, "target"),
+        no_target="" if near else " (none: holding PICK is the goal)", others=others,
+        aim_body=_AIM_NEAR if near else _AIM_HOLD,
+        facing_body=_FACING_NEAR if near else _FACING_HOLD,
+        met_body=_MET_NEAR if near else _MET_HOLD,
+        seen_second="TARGET" if near else "PICK",
+    )
+    obs_lines = "\n".join(f"        jnp.ravel({_feature_code(f)}),  # {f}" for f in genome["obs"])
+    terms = genome["reward"]
+    rew_lines = "\n".join(f"    reward = reward + {_term_code(t, float(w))}  # {t}"
+                          for t, w in terms.items())
+    summary = json.dumps(genome, sort_keys=True)
+    return (f"# Written by LIMEN's offline mutator from the genome {summary}\n" + head + f'''
+
+def get_observation(state):
+    parts = [
+{obs_lines}
+    ]
+    return jnp.concatenate([p.astype(jnp.float32) for p in parts])
+
+
+def compute_reward(state, action, next_state):
+    same = _holding(state) == _holding(next_state)  # no phase change this step
+    d0, d1 = _dist(state), _dist(next_state)
+    met = _met(state, action, next_state)
+    reward = jnp.float32(0.0)
+{rew_lines}
+    return jnp.asarray(reward, jnp.float32)
+''')

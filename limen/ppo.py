@@ -1,0 +1,287 @@
+"""The fixed inner loop: PPO in the PureJaxRL style.
+
+``make_trainer`` returns two jitted functions over a batch of seeds (``jax.vmap``):
+``init(keys)`` and ``advance(runner)``. ``advance`` runs one chunk of PPO updates
+(env step + φ + R + update, one graph) and then measures the task's success metric
+on fresh evaluation episodes. The same compiled ``advance`` serves every chunk, so
+a candidate compiles once whatever its budget: the cascade is the first chunks of
+the full run, not a second training.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import optax
+
+from limen.task import Budget, Task
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """Every hyperparameter of the trainer, in one place."""
+
+    lr: float = 2e-3
+    anneal_lr: bool = True
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_eps: float = 0.2
+    ent_coef: float = 0.01
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    update_epochs: int = 2
+    num_minibatches: int = 16
+    hidden: tuple = (256, 256)  # actor and critic MLPs, tanh
+
+
+def _dense_init(key, n_in, n_out, scale):
+    w = jax.nn.initializers.orthogonal(scale)(key, (n_in, n_out), jnp.float32)
+    return {"w": w, "b": jnp.zeros((n_out,), jnp.float32)}
+
+
+def init_mlp(key, sizes, last_scale):
+    keys = jax.random.split(key, len(sizes) - 1)
+    layers = []
+    for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
+        scale = last_scale if i == len(sizes) - 2 else math.sqrt(2.0)
+        layers.append(_dense_init(keys[i], a, b, scale))
+    return layers
+
+
+def mlp(layers, x):
+    for layer in layers[:-1]:
+        x = jnp.tanh(x @ layer["w"] + layer["b"])
+    return x @ layers[-1]["w"] + layers[-1]["b"]
+
+
+def init_policy(key, obs_dim, num_actions, hidden):
+    ka, kc = jax.random.split(key)
+    return {"actor": init_mlp(ka, (obs_dim, *hidden, num_actions), 0.01),
+            "critic": init_mlp(kc, (obs_dim, *hidden, 1), 1.0)}
+
+
+def policy_apply(params, obs):
+    return mlp(params["actor"], obs), mlp(params["critic"], obs)[..., 0]
+
+
+class Runner(NamedTuple):
+    params: Any
+    opt_state: Any
+    env_state: Any
+    obs: jax.Array
+    key: jax.Array
+    ep_return: jax.Array
+    ep_metric: jax.Array
+    ep_len: jax.Array
+
+
+class Trainer(NamedTuple):
+    init: Any  # keys (S, 2) -> Runner batched over seeds
+    advance: Any  # Runner -> (Runner, metrics per seed)
+    chunks: int
+    cascade_chunks: int
+    steps_per_chunk: int
+
+
+def _tree_where(cond, a, b):
+    def pick(x, y):
+        c = jnp.reshape(cond, cond.shape + (1,) * (x.ndim - cond.ndim))
+        return jnp.where(c, x, y)
+    return jax.tree.map(pick, a, b)
+
+
+def _finite(x):
+    ok = jnp.isfinite(x)
+    return jnp.where(ok, x, 0.0), ~ok
+
+
+def plan(budget: Budget):
+    """Chunks, updates per chunk and the cascade's chunk count for a budget."""
+    per_update = budget.num_envs * budget.num_steps
+    total_updates = max(1, round(budget.full_steps / per_update))
+    chunks = max(1, min(budget.chunks, total_updates))
+    updates_per_chunk = math.ceil(total_updates / chunks)
+    cascade = round(budget.cascade_steps / (updates_per_chunk * per_update))
+    return chunks, updates_per_chunk, min(max(cascade, 1), chunks)
+
+
+def make_trainer(task: Task, observe, reward, obs_dim: int, budget: Budget,
+                 cfg: PPOConfig = PPOConfig()) -> Trainer:
+    if not task.discrete:
+        raise NotImplementedError("continuous-action PPO is not built yet (issue: MuJoCo tasks)")
+    E, T = budget.num_envs, budget.num_steps
+    chunks, updates_per_chunk, cascade_chunks = plan(budget)
+    total_updates = chunks * updates_per_chunk
+    batch = E * T
+    minibatch = batch // cfg.num_minibatches
+    n_act = task.num_actions
+    v_reset, v_step = jax.vmap(task.reset), jax.vmap(task.step)
+    v_obs, v_rew = jax.vmap(observe), jax.vmap(reward)
+    v_success = jax.vmap(task.success)
+
+    sched = (optax.linear_schedule(cfg.lr, 0.0, total_updates * cfg.update_epochs
+                                   * cfg.num_minibatches) if cfg.anneal_lr else cfg.lr)
+    tx = optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm),
+                     optax.adam(sched, eps=1e-5))
+
+    def observe_safe(states):
+        obs, bad = _finite(v_obs(states))
+        return obs, jnp.any(bad, axis=-1)
+
+    def init_one(key):
+        k_net, k_env, key = jax.random.split(key, 3)
+        params = init_policy(k_net, obs_dim, n_act, cfg.hidden)
+        env_state = v_reset(jax.random.split(k_env, E))
+        obs, _ = observe_safe(env_state)
+        zeros = jnp.zeros((E,), jnp.float32)
+        return Runner(params, tx.init(params), env_state, obs, key, zeros,
+                      jnp.zeros((E, task.metric_size), jnp.float32), zeros)
+
+    def env_step(runner: Runner, _):
+        key, k_act, k_step, k_reset = jax.random.split(runner.key, 4)
+        logits, value = policy_apply(runner.params, runner.obs)
+        action = jax.random.categorical(k_act, logits)
+        logp = jnp.take_along_axis(jax.nn.log_softmax(logits), action[:, None], -1)[:, 0]
+        out = v_step(jax.random.split(k_step, E), runner.env_state, action)
+        r, r_bad = _finite(v_rew(runner.env_state, action, out.state))
+        next_state = _tree_where(out.done, v_reset(jax.random.split(k_reset, E)), out.state)
+        next_obs, obs_bad = observe_safe(next_state)
+
+        ep_return = runner.ep_return + r
+        ep_metric = runner.ep_metric + out.metric
+        ep_len = runner.ep_len + 1
+        won = v_success(ep_metric, ep_len, out.metric)
+        done = out.done.astype(jnp.float32)
+        stats = jnp.stack([jnp.sum(done), jnp.sum(done * won), jnp.sum(done * ep_return),
+                           jnp.mean(obs_bad), jnp.mean(r_bad)])
+        keep = 1.0 - done
+        runner = Runner(runner.params, runner.opt_state, next_state, next_obs, key,
+                        ep_return * keep, ep_metric * keep[:, None], ep_len * keep)
+        return runner, (action, logp, value, r, done, stats)
+
+    def rollout(runner: Runner):
+        def body(carry, _):
+            obs = carry.obs  # the observation the action was chosen on
+            carry, transition = env_step(carry, None)
+            return carry, (obs, *transition)
+        return jax.lax.scan(body, runner, None, T)
+
+    def gae(values, rewards, dones, last_value):
+        def body(carry, x):
+            adv, next_value = carry
+            v, r, d = x
+            delta = r + cfg.gamma * next_value * (1 - d) - v
+            adv = delta + cfg.gamma * cfg.gae_lambda * (1 - d) * adv
+            return (adv, v), adv
+        _, adv = jax.lax.scan(body, (jnp.zeros_like(last_value), last_value),
+                              (values, rewards, dones), reverse=True)
+        return adv, adv + values
+
+    def loss_fn(params, obs, action, old_logp, old_value, adv, target):
+        logits, value = policy_apply(params, obs)
+        logp_all = jax.nn.log_softmax(logits)
+        logp = jnp.take_along_axis(logp_all, action[:, None], -1)[:, 0]
+        v_clip = old_value + jnp.clip(value - old_value, -cfg.clip_eps, cfg.clip_eps)
+        v_loss = 0.5 * jnp.maximum((value - target) ** 2, (v_clip - target) ** 2).mean()
+        ratio = jnp.exp(logp - old_logp)
+        adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+        pg = -jnp.minimum(ratio * adv, jnp.clip(ratio, 1 - cfg.clip_eps, 1 + cfg.clip_eps) * adv)
+        entropy = -(jnp.exp(logp_all) * logp_all).sum(-1).mean()
+        total = pg.mean() + cfg.vf_coef * v_loss - cfg.ent_coef * entropy
+        return total, (v_loss, entropy)
+
+    def update(runner: Runner, _):
+        runner, (obs, action, logp, value, r, done, stats) = rollout(runner)
+        _, last_value = policy_apply(runner.params, runner.obs)
+        adv, target = gae(value, r, done, last_value)
+        data = jax.tree.map(lambda x: x.reshape((batch,) + x.shape[2:]),
+                            (obs, action, logp, value, adv, target))
+
+        def epoch(carry, _):
+            params, opt_state, key = carry
+            key, k_perm = jax.random.split(key)
+            perm = jax.random.permutation(k_perm, batch)
+            mbs = jax.tree.map(lambda x: x[perm].reshape((cfg.num_minibatches, minibatch)
+                                                         + x.shape[1:]), data)
+
+            def step(carry, mb):
+                params, opt_state = carry
+                (_, aux), grads = jax.value_and_grad(loss_fn, has_aux=True)(params, *mb)
+                upd, opt_state = tx.update(grads, opt_state, params)
+                return (optax.apply_updates(params, upd), opt_state), aux
+            (params, opt_state), aux = jax.lax.scan(step, (params, opt_state), mbs)
+            return (params, opt_state, key), aux
+
+        key, k_epochs = jax.random.split(runner.key)
+        (params, opt_state, _), (v_loss, entropy) = jax.lax.scan(
+            epoch, (runner.params, runner.opt_state, k_epochs), None, cfg.update_epochs)
+        runner = runner._replace(params=params, opt_state=opt_state, key=key)
+        s = stats.sum(0)
+        return runner, jnp.concatenate([s[:3], stats[:, 3:].mean(0),
+                                        jnp.stack([v_loss.mean(), entropy.mean()])])
+
+    def evaluate(params, key):
+        """Fresh episodes with the current policy; the task's success decides each."""
+        n = budget.eval_episodes
+        k_reset, key = jax.random.split(key)
+        state = v_reset(jax.random.split(k_reset, n))
+        obs, _ = observe_safe(state)
+        zeros = jnp.zeros((n,), jnp.float32)
+        init = (state, obs, key, jnp.zeros((n, task.metric_size)), zeros, zeros, zeros, zeros)
+
+        def body(carry, _):
+            state, obs, key, metric, length, over, won, ep_len = carry
+            key, k_act, k_step = jax.random.split(key, 3)
+            logits, _ = policy_apply(params, obs)
+            action = jax.random.categorical(k_act, logits)
+            out = v_step(jax.random.split(k_step, n), state, action)
+            live = 1.0 - over
+            metric = metric + out.metric * live[:, None]
+            length = length + live
+            ended = out.done.astype(jnp.float32) * live
+            won = won + ended * v_success(metric, length, out.metric)
+            ep_len = ep_len + ended * length
+            obs, _ = observe_safe(out.state)
+            return (out.state, obs, key, metric, length, jnp.maximum(over, ended), won,
+                    ep_len), None
+        (_, _, _, _, length, over, won, ep_len), _ = jax.lax.scan(body, init, None,
+                                                                 task.max_steps)
+        ep_len = ep_len + (1.0 - over) * length
+        return jnp.mean(won), jnp.mean(ep_len)
+
+    def advance_one(runner: Runner):
+        runner, m = jax.lax.scan(update, runner, None, updates_per_chunk)
+        key, k_eval = jax.random.split(runner.key)
+        runner = runner._replace(key=key)
+        success, length = evaluate(runner.params, k_eval)
+        episodes = m[:, 0].sum()
+        metrics = {
+            "eval_success": success,
+            "eval_length": length,
+            "train_success": m[:, 1].sum() / jnp.maximum(episodes, 1.0),
+            "train_return": m[:, 2].sum() / jnp.maximum(episodes, 1.0),
+            "train_episodes": episodes,
+            "nonfinite_obs": m[:, 3].mean(),
+            "nonfinite_reward": m[:, 4].mean(),
+            "value_loss": m[:, 5].mean(),
+            "entropy": m[:, 6].mean(),
+        }
+        return runner, metrics
+
+    init = jax.jit(jax.vmap(init_one))
+    advance = jax.jit(jax.vmap(advance_one), donate_argnums=0)
+    return Trainer(init, advance, chunks, cascade_chunks, updates_per_chunk * batch)
+
+
+def compile_trainer(trainer: Trainer, keys):
+    """Compile ahead of time so compile and run seconds are measured apart."""
+    t0 = time.perf_counter()
+    init = trainer.init.lower(keys).compile()
+    runner = init(keys)
+    advance = trainer.advance.lower(runner).compile()
+    return init, advance, runner, time.perf_counter() - t0

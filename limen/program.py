@@ -1,0 +1,343 @@
+"""Interface programs: untrusted source text in, checked JAX functions out.
+
+An interface is two Python sources, one defining ``get_observation(state)`` and one
+defining ``compute_reward(state, action, next_state)`` (they may be the same text).
+Checking runs in stages, and every rejection names its stage and says what to change:
+
+    syntax  -> policy -> load -> shape -> jit -> finite
+
+``syntax`` and ``policy`` only read the source (safe anywhere). The later stages run
+it, so they belong in a sandboxed worker (see ``limen.sandbox``).
+"""
+
+from __future__ import annotations
+
+import ast
+import builtins
+import math
+from dataclasses import dataclass, field
+
+MAX_OBS_DIM = 512
+MAX_SOURCE_CHARS = 100_000
+MAX_AST_NODES = 20_000
+OBS_FN, REWARD_FN = "get_observation", "compute_reward"
+
+ALLOWED_IMPORTS = {"jax", "jax.numpy", "jax.lax", "jax.nn", "jax.random", "jax.scipy",
+                   "jax.scipy.special", "math", "functools"}
+DENIED_NAMES = {
+    "open", "exec", "eval", "compile", "getattr", "setattr", "delattr", "hasattr", "globals",
+    "locals", "vars", "dir", "__import__", "input", "breakpoint", "help", "exit", "quit",
+    "memoryview", "type", "super", "object", "classmethod", "staticmethod", "property", "id",
+    "bytearray", "bytes", "os", "sys", "subprocess", "socket", "shutil", "pathlib", "builtins",
+}
+# Attributes that reach files, host callbacks, devices or JAX's global state.
+DENIED_ATTRS = {
+    "load", "save", "savez", "savez_compressed", "fromfile", "tofile", "loadtxt", "savetxt",
+    "genfromtxt", "memmap", "debug", "callback", "pure_callback", "io_callback",
+    "host_callback", "experimental", "profiler", "config", "distributed", "extend", "ffi",
+    "dlpack", "from_dlpack", "device_put", "device_get", "devices", "local_devices",
+    "clear_caches", "monitoring", "format", "format_map", "export", "stages", "sharding",
+}
+DENIED_NODES = {
+    ast.Global: "`global` statements", ast.Nonlocal: "`nonlocal` statements",
+    ast.ClassDef: "class definitions", ast.AsyncFunctionDef: "async functions",
+    ast.Await: "`await`", ast.Yield: "generators (`yield`)", ast.YieldFrom: "generators",
+    ast.With: "`with` blocks", ast.AsyncWith: "`async with`", ast.AsyncFor: "`async for`",
+}
+
+_SAFE_BUILTIN_NAMES = [
+    "abs", "all", "any", "bool", "dict", "divmod", "enumerate", "filter", "float", "int",
+    "isinstance", "len", "list", "map", "max", "min", "pow", "range", "reversed", "round",
+    "set", "slice", "sorted", "str", "sum", "tuple", "zip", "True", "False", "None",
+    "Exception", "ValueError", "TypeError", "IndexError", "KeyError", "ZeroDivisionError",
+]
+
+
+class Rejected(Exception):
+    """A candidate failed a check. ``stage`` says which; the message says what to change."""
+
+    def __init__(self, stage: str, message: str):
+        super().__init__(f"[{stage}] {message}")
+        self.stage = stage
+        self.message = message
+
+
+@dataclass(frozen=True)
+class Interface:
+    observation: str
+    reward: str
+
+    @classmethod
+    def from_text(cls, text: str) -> "Interface":
+        """One file holding both functions (the exported form)."""
+        return cls(observation=text, reward=text)
+
+
+# ---------------------------------------------------------------- reading only
+
+
+def parse(source: str, what: str) -> ast.Module:
+    if not isinstance(source, str) or not source.strip():
+        raise Rejected("syntax", f"the {what} program is empty")
+    if len(source) > MAX_SOURCE_CHARS:
+        raise Rejected("syntax", f"the {what} program has {len(source)} characters; "
+                                 f"keep it under {MAX_SOURCE_CHARS}")
+    try:
+        tree = ast.parse(source)
+    except SyntaxError as e:
+        line = (e.text or "").strip()
+        raise Rejected("syntax", f"{what} program, line {e.lineno}: {e.msg}"
+                                 + (f" near `{line}`" if line else "")) from None
+    return tree
+
+
+def check_policy(tree: ast.Module, what: str, function: str) -> None:
+    """Reject anything outside the small language interfaces are written in."""
+    count = 0
+    for node in ast.walk(tree):
+        count += 1
+        where = f"{what} program, line {getattr(node, 'lineno', '?')}"
+        for kind, label in DENIED_NODES.items():
+            if isinstance(node, kind):
+                raise Rejected("policy", f"{where}: {label} are not allowed in interfaces")
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                if alias.name not in ALLOWED_IMPORTS:
+                    raise Rejected("policy", f"{where}: `import {alias.name}` is not allowed; "
+                                             "use only jax, jax.numpy (as jnp) and math")
+        elif isinstance(node, ast.ImportFrom):
+            if node.level or node.module not in ALLOWED_IMPORTS:
+                raise Rejected("policy", f"{where}: `from {node.module or '.'} import ...` is not "
+                                         "allowed; use only jax, jax.numpy (as jnp) and math")
+        elif isinstance(node, ast.Name) and node.id in DENIED_NAMES:
+            raise Rejected("policy", f"{where}: `{node.id}` is not available to interfaces "
+                                     "(no files, processes, reflection or dynamic code)")
+        elif isinstance(node, ast.Name) and node.id.startswith("__"):
+            raise Rejected("policy", f"{where}: dunder names like `{node.id}` are not allowed")
+        elif isinstance(node, ast.Attribute):
+            if node.attr.startswith("_"):
+                raise Rejected("policy", f"{where}: private or dunder attribute `.{node.attr}` "
+                                         "is not allowed")
+            if node.attr in DENIED_ATTRS:
+                raise Rejected("policy", f"{where}: `.{node.attr}` is not allowed (it reaches files, "
+                                         "callbacks, devices or JAX's global settings)")
+        elif isinstance(node, ast.FunctionDef) and node.name.startswith("__"):
+            raise Rejected("policy", f"{where}: dunder function names are not allowed")
+    if count > MAX_AST_NODES:
+        raise Rejected("policy", f"the {what} program has {count} syntax nodes; keep it under "
+                                 f"{MAX_AST_NODES}")
+    if not any(isinstance(n, ast.FunctionDef) and n.name == function for n in tree.body):
+        raise Rejected("load", f"the {what} program defines no top-level `def {function}(...)`")
+
+
+def reward_node_count(source: str) -> int:
+    """AST nodes of the ``compute_reward`` definition: the archive's second axis."""
+    tree = ast.parse(source)
+    for node in tree.body:
+        if isinstance(node, ast.FunctionDef) and node.name == REWARD_FN:
+            return sum(1 for _ in ast.walk(node))
+    return 0
+
+
+def check_static(interface: Interface) -> tuple[ast.Module, ast.Module]:
+    """Syntax and policy for both programs, without running anything."""
+    obs = parse(interface.observation, "observation")
+    check_policy(obs, "observation", OBS_FN)
+    rew = parse(interface.reward, "reward")
+    check_policy(rew, "reward", REWARD_FN)
+    return obs, rew
+
+
+# ---------------------------------------------------------------- running
+
+
+def _safe_import(name, globals=None, locals=None, fromlist=(), level=0):
+    if level or name not in ALLOWED_IMPORTS:
+        raise ImportError(f"import of {name!r} is not allowed in interfaces")
+    module = builtins.__import__(name, globals, locals, fromlist, level)
+    return module
+
+
+def _safe_builtins() -> dict:
+    safe = {name: getattr(builtins, name) for name in _SAFE_BUILTIN_NAMES}
+    safe["__import__"] = _safe_import
+    safe["print"] = lambda *args, **kwargs: None  # debugging prints go nowhere
+    return safe
+
+
+def load_function(source: str, what: str, function: str, constants: dict):
+    """Execute a checked program in a fresh restricted namespace; return its function."""
+    import jax
+    import jax.numpy as jnp
+
+    tree = parse(source, what)
+    check_policy(tree, what, function)
+    namespace = {"__builtins__": _safe_builtins(), "__name__": f"limen_{what}",
+                 "jax": jax, "jnp": jnp, "math": math, **constants}
+    try:
+        exec(compile(tree, f"<{what} program>", "exec"), namespace)
+    except Exception as e:
+        raise Rejected("load", f"running the {what} program's top level failed: "
+                               f"{type(e).__name__}: {e}") from None
+    fn = namespace.get(function)
+    if not callable(fn):
+        raise Rejected("load", f"`{function}` in the {what} program is not a function")
+    return fn
+
+
+@dataclass
+class Checked:
+    """A loaded interface that passed every check."""
+
+    get_observation: object
+    compute_reward: object
+    obs_dim: int
+    reward_nodes: int
+    notes: list = field(default_factory=list)
+
+
+def _explain_trace_error(e: Exception, what: str) -> Rejected:
+    import jax
+
+    name = type(e).__name__
+    text = str(e).strip().splitlines()[0] if str(e).strip() else ""
+    tracer_errors = (jax.errors.TracerBoolConversionError, jax.errors.ConcretizationTypeError,
+                     jax.errors.TracerIntegerConversionError, jax.errors.TracerArrayConversionError)
+    if isinstance(e, tracer_errors):
+        return Rejected("jit", f"{what} cannot be compiled with jax.jit: it turns a traced array "
+                               f"into a Python value ({name}). Replace Python `if`/`while`/`int()`"
+                               f"/`float()` on arrays with jnp.where, jnp.clip or lax.select. "
+                               f"Detail: {text}")
+    return Rejected("shape", f"calling {what} on a real state raised {name}: {text}")
+
+
+def check_interface(interface: Interface, constants: dict, states, actions, next_states) -> Checked:
+    """All stages on real environment states (batched along axis 0).
+
+    ``states``, ``actions``, ``next_states`` are consecutive transitions from real
+    rollouts, so φ and R are checked on what training will feed them.
+    """
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    check_static(interface)
+    obs_fn = load_function(interface.observation, "observation", OBS_FN, constants)
+    rew_fn = load_function(interface.reward, "reward", REWARD_FN, constants)
+    notes = []
+    one = jax.tree.map(lambda x: x[0], states)
+    one_next = jax.tree.map(lambda x: x[0], next_states)
+
+    try:
+        obs = jax.eval_shape(obs_fn, one)
+    except Exception as e:
+        raise _explain_trace_error(e, "get_observation(state)") from None
+    if not hasattr(obs, "shape"):
+        raise Rejected("shape", f"get_observation returned {type(obs).__name__}; return one "
+                                "1-D jnp array (use jnp.concatenate on the features)")
+    if len(obs.shape) != 1:
+        raise Rejected("shape", f"get_observation returned shape {tuple(obs.shape)}; it must be "
+                                "1-D: flatten with .reshape(-1) and jnp.concatenate")
+    if not 1 <= obs.shape[0] <= MAX_OBS_DIM:
+        raise Rejected("shape", f"get_observation returned {obs.shape[0]} values; the limit is "
+                                f"1..{MAX_OBS_DIM}: drop or pool features")
+    if not (jnp.issubdtype(obs.dtype, jnp.floating) or jnp.issubdtype(obs.dtype, jnp.integer)
+            or obs.dtype == jnp.bool_):
+        raise Rejected("shape", f"get_observation returned dtype {obs.dtype}; return float32")
+    if obs.dtype != jnp.float32:
+        notes.append(f"observation dtype {obs.dtype} is cast to float32")
+
+    try:
+        rew = jax.eval_shape(rew_fn, one, actions[0], one_next)
+    except Exception as e:
+        raise _explain_trace_error(e, "compute_reward(state, action, next_state)") from None
+    if not hasattr(rew, "shape") or rew.shape not in ((), (1,)):
+        shape = getattr(rew, "shape", type(rew).__name__)
+        raise Rejected("shape", f"compute_reward returned {shape}; it must return one scalar")
+    if not (jnp.issubdtype(rew.dtype, jnp.floating) or jnp.issubdtype(rew.dtype, jnp.integer)
+            or rew.dtype == jnp.bool_):
+        raise Rejected("shape", f"compute_reward returned dtype {rew.dtype}; return float32")
+
+    try:
+        batch_obs = jax.jit(jax.vmap(obs_fn))(states)
+        batch_rew = jax.jit(jax.vmap(rew_fn))(states, actions, next_states)
+    except Exception as e:
+        raise _explain_trace_error(e, "the interface under jax.jit(jax.vmap(...))") from None
+    batch_obs, batch_rew = np.asarray(batch_obs, np.float64), np.asarray(batch_rew, np.float64)
+    if not np.all(np.isfinite(batch_obs)):
+        bad = np.unique(np.nonzero(~np.isfinite(batch_obs))[1])[:8].tolist()
+        raise Rejected("finite", f"get_observation produced NaN or inf at indices {bad} on real "
+                                 "states; guard divisions (jnp.maximum(den, 1e-6)) and logs")
+    if not np.all(np.isfinite(batch_rew)):
+        raise Rejected("finite", "compute_reward produced NaN or inf on real transitions; guard "
+                                 "divisions and logs")
+    if np.max(np.abs(batch_obs)) > 1e4:
+        notes.append(f"observation values reach {np.max(np.abs(batch_obs)):.3g}; scale features "
+                     "to about [-1, 1]")
+
+    def observe(state):
+        return obs_fn(state).astype(jnp.float32)
+
+    def reward(state, action, next_state):
+        return jnp.reshape(rew_fn(state, action, next_state), ()).astype(jnp.float32)
+
+    return Checked(observe, reward, int(obs.shape[0]), reward_node_count(interface.reward), notes)
+
+
+# ---------------------------------------------------------------- export
+
+
+def _definitions(tree: ast.Module) -> dict[str, str]:
+    """Top-level name -> a dump of the statement that defines it."""
+    defs = {}
+    for node in tree.body:
+        if isinstance(node, ast.FunctionDef):
+            defs[node.name] = ast.dump(node)
+        elif isinstance(node, (ast.Assign, ast.AnnAssign)):
+            targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+            for t in targets:
+                for n in ast.walk(t):
+                    if isinstance(n, ast.Name):
+                        defs[n.id] = ast.dump(node)
+    return defs
+
+
+class _Rename(ast.NodeTransformer):
+    def __init__(self, names, suffix):
+        self.names, self.suffix = names, suffix
+
+    def visit_Name(self, node):
+        if node.id in self.names:
+            node.id += self.suffix
+        return node
+
+    def visit_FunctionDef(self, node):
+        if node.name in self.names:
+            node.name += self.suffix
+        self.generic_visit(node)
+        return node
+
+    def visit_arg(self, node):
+        if node.arg in self.names:
+            node.arg += self.suffix
+        return node
+
+
+def combine(interface: Interface, header: str = "") -> str:
+    """One standalone module defining both functions, loadable by ``Interface.from_text``.
+
+    When the two programs define the same top-level name differently, the reward
+    program's copies are renamed so each function keeps the helpers it was written with.
+    """
+    head = "".join(f"# {line}".rstrip() + "\n" for line in header.strip().splitlines())
+    head += "\n" if head else ""
+    if interface.observation == interface.reward:
+        return head + interface.observation.rstrip() + "\n"
+    rew = ast.parse(interface.reward)
+    obs_defs, rew_defs = _definitions(ast.parse(interface.observation)), _definitions(rew)
+    clash = {n for n in obs_defs.keys() & rew_defs.keys() if obs_defs[n] != rew_defs[n]}
+    clash |= {OBS_FN} & rew_defs.keys()  # the reward program's φ must not replace the real one
+    clash.discard(REWARD_FN)
+    reward_text = ast.unparse(_Rename(clash, "_r").visit(rew)) if clash else interface.reward
+    return (head + "# ---- observation program ----\n" + interface.observation.rstrip()
+            + "\n\n\n# ---- reward program ----\n" + reward_text.rstrip() + "\n")

@@ -1,0 +1,111 @@
+"""What a task is, and how tasks are found.
+
+A task is a module under ``tasks/`` (or any .py file) that defines ``TASK``, an
+object with the attributes of :class:`Task`. The core never imports a task by
+name: adding a task is adding a file.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import pkgutil
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, NamedTuple
+
+
+class Budget(NamedTuple):
+    """Training budget of one candidate. Steps are environment steps per seed."""
+
+    cascade_steps: int
+    full_steps: int
+    cascade_threshold: float
+    seeds: int = 3
+    num_envs: int = 1024
+    num_steps: int = 16  # rollout length per PPO update
+    eval_episodes: int = 128  # per seed, measured after every chunk
+    chunks: int = 8  # learning-curve points over the full budget
+
+
+class EnvStep(NamedTuple):
+    state: Any  # the simulator state after the action (before any reset)
+    done: Any  # episode over (goal, failure or time limit)
+    terminated: Any  # over for a reason other than the time limit
+    metric: Any  # float vector, summed over the episode for the success test
+
+
+@dataclass
+class Task:
+    """Everything the core needs to know about a task.
+
+    ``reset(key) -> state`` and ``step(key, state, action) -> EnvStep`` are pure
+    JAX functions. ``success(metric_sum, length, last) -> bool`` decides one
+    episode from the summed per-step metric, its length and the last step's
+    metric: a trajectory-level binary outcome, never the evolved reward.
+    """
+
+    name: str
+    description: str
+    state_doc: str
+    default_observation: str
+    default_reward: str
+    reset: Callable
+    step: Callable
+    success: Callable
+    num_actions: int | None  # discrete actions, or None for continuous
+    action_dim: int | None  # continuous action size, or None for discrete
+    max_steps: int
+    budget: Budget
+    metric_size: int = 1
+    constants: dict = field(default_factory=dict)  # names visible to programs
+    offline: dict = field(default_factory=dict)  # hints for the offline mutator
+    family: str = ""  # which offline feature library applies
+
+    @property
+    def discrete(self) -> bool:
+        return self.num_actions is not None
+
+
+def _task_modules():
+    import tasks as pkg
+
+    for info in pkgutil.iter_modules(pkg.__path__):
+        if not info.name.startswith("_"):
+            yield f"tasks.{info.name}"
+
+
+def list_tasks() -> dict[str, str]:
+    """Task name -> module, for every task file under ``tasks/``."""
+    found = {}
+    for mod in _task_modules():
+        task = getattr(importlib.import_module(mod), "TASK", None)
+        if task is not None:
+            found[task.name] = mod
+    return found
+
+
+def load_task(name: str) -> Task:
+    """A task by its name (``gridworld-easy``) or by a path to its .py file."""
+    if name.endswith(".py"):
+        path = Path(name)
+        if not path.is_file():
+            raise ValueError(f"task file not found: {name}")
+        spec = importlib.util.spec_from_file_location(f"limen_task_{path.stem}", path)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        if not hasattr(module, "TASK"):
+            raise ValueError(f"{name} defines no TASK")
+        return module.TASK
+    guess = "tasks." + name.replace("-", "_")
+    try:
+        task = getattr(importlib.import_module(guess), "TASK", None)
+        if task is not None and task.name == name:
+            return task
+    except ModuleNotFoundError as e:
+        if e.name != guess:
+            raise
+    known = list_tasks()
+    if name not in known:
+        raise ValueError(f"unknown task {name!r}; known tasks: {', '.join(sorted(known))}")
+    return importlib.import_module(known[name]).TASK

@@ -1,0 +1,1 @@
+"""Task definitions, one module per task. Modules starting with '_' are helpers."""

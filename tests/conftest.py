@@ -1,0 +1,31 @@
+import os
+import sys
+
+import pytest
+
+# Tests run on the CPU with small budgets; keep XLA from grabbing every core's worth of threads.
+os.environ.setdefault("JAX_PLATFORMS", "cpu")
+sys.path.insert(0, os.path.dirname(__file__))  # sandbox job helpers for the worker processes
+
+
+@pytest.fixture(scope="session")
+def easy():
+    from limen.task import load_task
+    return load_task("gridworld-easy")
+
+
+@pytest.fixture(scope="session")
+def medium():
+    from limen.task import load_task
+    return load_task("gridworld-medium")
+
+
+@pytest.fixture(scope="session")
+def hard():
+    from limen.task import load_task
+    return load_task("gridworld-hard")
+
+
+# Budgets that exercise every stage (cascade, full, several seeds) in seconds.
+TINY = {"num_envs": 32, "num_steps": 8, "full_steps": 1024, "cascade_steps": 512, "chunks": 4,
+        "seeds": 2, "eval_episodes": 8, "cascade_threshold": 0.0}

@@ -1,0 +1,57 @@
+"""Our lean step function is xminigrid's own dynamics, and the default R its own reward."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import xminigrid
+from xminigrid.types import RuleSet
+
+from limen.evaluate import check
+from limen.program import Interface
+
+
+@pytest.mark.parametrize("name,env_id", [("gridworld_easy", "XLand-MiniGrid-R1-9x9"),
+                                         ("gridworld_medium", "XLand-MiniGrid-R1-9x9"),
+                                         ("gridworld_hard", "XLand-MiniGrid-R4-13x13")])
+def test_step_matches_xminigrid_and_default_reward_matches_env_reward(name, env_id):
+    import importlib
+
+    mod = importlib.import_module(f"tasks.{name}")
+    task = mod.TASK
+    env, params = xminigrid.make(env_id)
+    # Rebuild the same ruleset through the reset state the task produces.
+    state0 = task.reset(jax.random.key(0))
+    ruleset = RuleSet(goal=state0.goal_encoding, rules=state0.rule_encoding,
+                      init_tiles=jnp.zeros((1, 2), jnp.uint8))
+    params = params.replace(ruleset=ruleset, max_steps=task.max_steps)
+    reward = check(task, Interface(task.default_observation, task.default_reward)).compute_reward
+
+    def run(key):
+        k0, k1 = jax.random.split(key)
+        state = task.reset(k0)
+        ts = env.reset(params, k0).replace(state=state)
+
+        def body(carry, k):
+            state, ts = carry
+            a = jax.random.randint(k, (), 0, 6)
+            # Bias towards pick-up / put-down so goals actually happen.
+            a = jnp.where(jax.random.uniform(jax.random.fold_in(k, 1)) < 0.3, 3 + (a % 2), a)
+            ours = task.step(k, state, a)
+            ts2 = env.step(params, ts, a)
+            r = reward(state, a, ours.state)
+            return (ours.state, ts2), (ours.state.grid, ts2.state.grid, ours.state.agent.position,
+                                      ts2.state.agent.position, ours.state.agent.pocket,
+                                      ts2.state.agent.pocket, ours.terminated, ts2.reward > 0,
+                                      ours.done, ts2.last(), r, ts2.reward)
+        _, out = jax.lax.scan(body, (state, ts), jax.random.split(k1, task.max_steps))
+        return out
+
+    out = jax.jit(jax.vmap(run))(jax.random.split(jax.random.key(1), 64))
+    out = [np.asarray(o) for o in out]
+    for ours, theirs in zip(out[0:10:2], out[1:10:2]):
+        np.testing.assert_array_equal(ours, theirs)
+    # Compare rewards only up to each episode's end (the reference env is not reset).
+    alive = np.cumsum(out[9], axis=1) - out[9] == 0
+    np.testing.assert_allclose(out[10][alive], out[11][alive], rtol=1e-6)
+    assert out[6].any(), "random play should meet the goal at least once in 64 episodes"
