@@ -23,7 +23,12 @@ def _budget_overrides(args) -> dict:
 
 
 def cmd_evolve(args) -> int:
+    import jax
     from rich.console import Console
+
+    # This process only reads code and keeps records; training runs in the sandboxed
+    # worker, which must get the accelerator to itself.
+    jax.config.update("jax_platforms", "cpu")
 
     from limen.display import Progress
     from limen.evolve import Evolution, Settings

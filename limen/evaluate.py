@@ -52,8 +52,7 @@ def sample_transitions(task: Task, envs: int = 8, steps: int = 24, seed: int = 0
 
 
 def check(task: Task, interface: Interface):
-    states, actions, nexts = _transitions(task)
-    return check_interface(interface, task.constants, states, actions, nexts)
+    return check_interface(interface, task.constants, lambda: _transitions(task))
 
 
 def _transitions(task: Task):

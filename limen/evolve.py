@@ -82,7 +82,7 @@ class Evolution:
 
     # ---- state
 
-    def _restore(self) -> None:
+    def restore(self) -> None:
         if self.store.exists():
             saved = self.store.settings()
             if saved.get("task") != self.s.task:
@@ -141,8 +141,16 @@ class Evolution:
         self.emit("done", record=record, status=status, stats=self.archive.stats(), best=best)
         return record
 
+    def default_record(self) -> dict:
+        return {"id": "c0000", "iteration": 0, "parent": None, "mutator": "default",
+                "note": "the task's default interface", "meta": {},
+                "observation": self.task.default_observation, "reward": self.task.default_reward}
+
     def _context(self, iteration: int, rng: random.Random) -> MutationContext:
-        parent = self.archive.sample(rng) if self.archive.cells else self.records[0]
+        if self.archive.cells:
+            parent = self.archive.sample(rng)
+        else:  # nothing trained yet (or everything failed): mutate the default
+            parent = next((r for r in self.records if r["iteration"] == 0), self.default_record())
         top = self.archive.top(self.s.top_k)
         diverse = self.archive.diverse(rng, self.s.diverse_n, exclude=[e["id"] for e in top])
         failures = [r for r in self.records if not r.get("ok")][-self.s.failures_n:]
@@ -152,10 +160,7 @@ class Evolution:
         cid = f"c{iteration:04d}"
         t0 = time.time()
         if iteration == 0:
-            record = {"id": cid, "iteration": 0, "parent": None, "mutator": "default",
-                      "note": "the task's default interface", "meta": {},
-                      "observation": self.task.default_observation,
-                      "reward": self.task.default_reward}
+            record = self.default_record()
         else:
             rng = random.Random(f"{self.s.seed}:{iteration}")
             ctx = self._context(iteration, rng)
@@ -178,7 +183,7 @@ class Evolution:
         return self._finish(record, result)
 
     def run(self) -> dict | None:
-        self._restore()
+        self.restore()
         done = {r["iteration"] for r in self.records}
         self.emit("resume", done=len(done), total=self.s.iterations + 1,
                   torn=self.store.torn_lines, stats=self.archive.stats(), best=self.best())

@@ -1,6 +1,7 @@
 """The fixed inner loop: PPO in the PureJaxRL style.
 
-``make_trainer`` returns two jitted functions over a batch of seeds (``jax.vmap``):
+``make_trainer`` returns two jitted functions over a batch of seeds (``jax.vmap`` on
+accelerators):
 ``init(keys)`` and ``advance(runner)``. ``advance`` runs one chunk of PPO updates
 (env step + φ + R + update, one graph) and then measures the task's success metric
 on fresh evaluation episodes. The same compiled ``advance`` serves every chunk, so
@@ -37,6 +38,10 @@ class PPOConfig:
     update_epochs: int = 2
     num_minibatches: int = 16
     hidden: tuple = (256, 256)  # actor and critic MLPs, tanh
+    # How the seeds share one compiled graph: "vmap" (in parallel), "map" (one after
+    # another, lax.map) or "auto": vmap on accelerators, map on CPU, where XLA:CPU
+    # wedges its thread pool on a vmapped scan of gradient steps (seen with jax 0.10.2).
+    seed_batching: str = "auto"
 
 
 def _dense_init(key, n_in, n_out, scale):
@@ -86,6 +91,16 @@ class Trainer(NamedTuple):
     chunks: int
     cascade_chunks: int
     steps_per_chunk: int
+
+
+def _seed_map(mode: str):
+    if mode == "auto":
+        mode = "map" if jax.default_backend() == "cpu" else "vmap"
+    if mode == "vmap":
+        return jax.vmap
+    if mode == "map":
+        return lambda fn: (lambda xs: jax.lax.map(fn, xs))
+    raise ValueError(f"seed_batching must be auto, vmap or map, not {mode!r}")
 
 
 def _tree_where(cond, a, b):
@@ -273,8 +288,9 @@ def make_trainer(task: Task, observe, reward, obs_dim: int, budget: Budget,
         }
         return runner, metrics
 
-    init = jax.jit(jax.vmap(init_one))
-    advance = jax.jit(jax.vmap(advance_one), donate_argnums=0)
+    over_seeds = _seed_map(cfg.seed_batching)
+    init = jax.jit(over_seeds(init_one))
+    advance = jax.jit(over_seeds(advance_one), donate_argnums=0)
     return Trainer(init, advance, chunks, cascade_chunks, updates_per_chunk * batch)
 
 

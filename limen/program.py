@@ -211,11 +211,12 @@ def _explain_trace_error(e: Exception, what: str) -> Rejected:
     return Rejected("shape", f"calling {what} on a real state raised {name}: {text}")
 
 
-def check_interface(interface: Interface, constants: dict, states, actions, next_states) -> Checked:
-    """All stages on real environment states (batched along axis 0).
+def check_interface(interface: Interface, constants: dict, transitions) -> Checked:
+    """All stages on real environment states.
 
-    ``states``, ``actions``, ``next_states`` are consecutive transitions from real
-    rollouts, so φ and R are checked on what training will feed them.
+    ``transitions()`` returns ``(states, actions, next_states)`` batched along axis 0,
+    consecutive steps of real rollouts, so φ and R are checked on what training feeds
+    them. It is called after the programs have loaded.
     """
     import jax
     import jax.numpy as jnp
@@ -224,6 +225,7 @@ def check_interface(interface: Interface, constants: dict, states, actions, next
     check_static(interface)
     obs_fn = load_function(interface.observation, "observation", OBS_FN, constants)
     rew_fn = load_function(interface.reward, "reward", REWARD_FN, constants)
+    states, actions, next_states = transitions()
     notes = []
     one = jax.tree.map(lambda x: x[0], states)
     one_next = jax.tree.map(lambda x: x[0], next_states)

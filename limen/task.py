@@ -61,6 +61,7 @@ class Task:
     constants: dict = field(default_factory=dict)  # names visible to programs
     offline: dict = field(default_factory=dict)  # hints for the offline mutator
     family: str = ""  # which offline feature library applies
+    simulator: Any = None  # the underlying environment, e.g. (env, params), for tests and benches
 
     @property
     def discrete(self) -> bool:

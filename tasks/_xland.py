@@ -187,4 +187,5 @@ def xland_task(*, name, description, env_id, goal, rules, init_tiles, max_steps,
         constants=constants,
         offline=offline,
         family="xland",
+        simulator=(env, params),
     )

@@ -4,27 +4,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-import xminigrid
-from xminigrid.types import RuleSet
-
 from limen.evaluate import check
 from limen.program import Interface
+from limen.task import load_task
 
 
-@pytest.mark.parametrize("name,env_id", [("gridworld_easy", "XLand-MiniGrid-R1-9x9"),
-                                         ("gridworld_medium", "XLand-MiniGrid-R1-9x9"),
-                                         ("gridworld_hard", "XLand-MiniGrid-R4-13x13")])
-def test_step_matches_xminigrid_and_default_reward_matches_env_reward(name, env_id):
-    import importlib
-
-    mod = importlib.import_module(f"tasks.{name}")
-    task = mod.TASK
-    env, params = xminigrid.make(env_id)
-    # Rebuild the same ruleset through the reset state the task produces.
-    state0 = task.reset(jax.random.key(0))
-    ruleset = RuleSet(goal=state0.goal_encoding, rules=state0.rule_encoding,
-                      init_tiles=jnp.zeros((1, 2), jnp.uint8))
-    params = params.replace(ruleset=ruleset, max_steps=task.max_steps)
+@pytest.mark.parametrize("name", ["gridworld-easy", "gridworld-medium", "gridworld-hard"])
+def test_step_matches_xminigrid_and_default_reward_matches_env_reward(name):
+    task = load_task(name)
+    env, params = task.simulator  # xminigrid's env with the task's ruleset
     reward = check(task, Interface(task.default_observation, task.default_reward)).compute_reward
 
     def run(key):

@@ -1,0 +1,141 @@
+"""The loop records broken candidates as failures and goes on; runs survive SIGKILL."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from conftest import TINY
+
+from limen.evolve import Evolution, Settings
+from limen.mutators import Proposal
+from limen.program import Interface
+from limen.store import RunStore
+
+GOOD = '''
+import jax
+import jax.numpy as jnp
+
+def get_observation(state):
+    return jnp.concatenate([state.agent.position / 8.0, jax.nn.one_hot(state.agent.direction, 4)])
+
+def compute_reward(state, action, next_state):
+    return jnp.where(next_state.agent.pocket[0] == PYRAMID, 1.0, -0.01)
+'''
+HANG = GOOD.replace("    return jnp.concatenate", "    while True:\n        pass\n    return jnp.concatenate")
+HOG = "BIG = [0.0] * (10 ** 9)\n" + GOOD
+SYNTAX = "def get_observation(state)\n    return 1\n"
+RAISES = "X = {}['missing']\n" + GOOD
+
+
+class Scripted:
+    """A mutator that proposes fixed programs in order (test double for an LLM)."""
+
+    name = "scripted"
+
+    def __init__(self, sources):
+        self.sources = list(sources)
+
+    def propose(self, ctx):
+        src = self.sources.pop(0)
+        if src is None:
+            raise RuntimeError("the mutator itself failed")
+        return Proposal(Interface.from_text(src), f"scripted #{ctx.iteration}", {})
+
+
+def test_hanging_and_memory_hungry_candidates_are_contained(tmp_path):
+    settings = Settings(task="gridworld-easy", iterations=3, budget=TINY, seconds=20, memory_mb=1200)
+    evo = Evolution(settings, RunStore(tmp_path / "run"), mutator=Scripted([HANG, HOG, None]))
+    evo.restore()
+    t0 = time.monotonic()
+    hang, hog, broken = evo.step(1), evo.step(2), evo.step(3)
+    assert time.monotonic() - t0 < 90
+    assert (hang["ok"], hang["failure"]) == (False, "timeout") and "20 s" in hang["error"]
+    assert (hog["ok"], hog["failure"]) == (False, "memory") and "1200 MB" in hog["error"]
+    assert (broken["stage"], broken["failure"]) == ("mutate", "mutator")
+    stored = RunStore(tmp_path / "run").load()
+    assert [r["failure"] for r in stored] == ["timeout", "memory", "mutator"]
+    evo.worker.close()
+
+
+def test_run_goes_on_past_failures_and_exports_the_best(tmp_path):
+    from limen.evaluate import check
+    from limen.task import load_task
+
+    settings = Settings(task="gridworld-easy", iterations=3, budget=TINY, seconds=300)
+    seen = []
+    evo = Evolution(settings, RunStore(tmp_path / "run"),
+                    mutator=Scripted([SYNTAX, RAISES, GOOD]),
+                    on_event=lambda kind, **d: seen.append(kind))
+    best = evo.run()
+    records = RunStore(tmp_path / "run").load()
+    assert [r["id"] for r in records] == ["c0000", "c0001", "c0002", "c0003"]
+    default, syntax, raises, good = records
+    assert default["ok"] and default["obs_dim"] == 98 and default["stage"] == "full"
+    assert len(default["per_seed"]) == TINY["seeds"] and len(default["curves"]) == TINY["chunks"]
+    assert (syntax["stage"], syntax["failure"]) == ("syntax", "rejected")
+    assert raises["stage"] == "load" and "KeyError" in raises["error"]
+    assert good["ok"] and good["obs_dim"] == 6 and good["parent"] == "c0000"
+    assert best["id"] in ("c0000", "c0003")
+    text = (tmp_path / "run" / "best_interface.py").read_text()
+    assert f"candidate {best['id']}" in text
+    check(load_task("gridworld-easy"), Interface.from_text(text))  # the export runs standalone
+    assert (tmp_path / "run" / "code" / "c0003.py").is_file()
+    assert {"resume", "start", "stage", "done"} <= set(seen)
+
+
+def _tiny_flags():
+    return ["--num-envs", str(TINY["num_envs"]), "--num-steps", str(TINY["num_steps"]),
+            "--full-steps", str(TINY["full_steps"]), "--cascade-steps", str(TINY["cascade_steps"]),
+            "--chunks", str(TINY["chunks"]), "--seeds", "1", "--eval-episodes", "8",
+            "--cascade-threshold", "0"]
+
+
+def test_resume_after_sigkill_loses_and_repeats_nothing(tmp_path):
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "limen.cli", "evolve", "--task", "gridworld-easy",
+           "--iterations", "4", "--out", str(out), *_tiny_flags()]
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen(cmd, env=env, start_new_session=True, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    log = out / "candidates.jsonl"
+    deadline = time.monotonic() + 400
+    while time.monotonic() < deadline:
+        if log.exists() and log.read_text().count("\n") >= 2:
+            break
+        assert proc.poll() is None, "the run ended before it could be killed"
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGKILL)  # the loop and its worker, mid-candidate
+    proc.wait()
+    before = [json.loads(line) for line in log.read_text().splitlines()]
+    assert 2 <= len(before) < 5
+    with open(log, "a") as f:
+        f.write('{"id": "c00')  # a torn line, as a kill during a write leaves it
+
+    done = subprocess.run(cmd + ["--resume"], env=env, capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert f"resuming: {len(before)} of 5 candidates already evaluated" in done.stdout
+    after = [json.loads(line) for line in log.read_text().splitlines()]
+    assert [r["id"] for r in after] == [f"c{i:04d}" for i in range(5)]
+    assert after[:len(before)] == before  # finished candidates kept, not evaluated again
+    assert "best success" in done.stdout
+
+    shown = subprocess.run([sys.executable, "-m", "limen.cli", "show", str(out)],
+                           capture_output=True, text=True, timeout=120)
+    assert shown.returncode == 0 and "c0004" in shown.stdout and "archive" in shown.stdout
+
+
+def test_torn_last_line_is_dropped(tmp_path):
+    store = RunStore(tmp_path)
+    store.create({"task": "x"})
+    store.append({"id": "c0000"})
+    with open(store.log, "a") as f:
+        f.write('{"id": "c0001", "fitn')
+    assert [r["id"] for r in store.load()] == ["c0000"]
+    assert store.torn_lines == 1
+    store.append({"id": "c0001"})
+    assert [r["id"] for r in RunStore(tmp_path).load()] == ["c0000", "c0001"]

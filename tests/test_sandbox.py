@@ -1,0 +1,50 @@
+"""The worker contains jobs that hang, hog memory, crash or raise, and keeps serving."""
+
+import os
+import time
+
+import pytest
+
+from limen.sandbox import Limits, Worker
+
+
+@pytest.fixture(scope="module")
+def worker():
+    with Worker(Limits(seconds=20, memory_mb=600)) as w:
+        yield w
+
+
+def test_result_and_progress(worker):
+    seen = []
+    out = worker.run("sandbox_jobs:echo", {"value": 7}, on_progress=lambda **m: seen.append(m))
+    assert out.ok and out.value["value"] == 7
+    assert out.value["pid"] != os.getpid()
+    assert seen == [{"stage": "echo"}]
+
+
+def test_hang_is_stopped_at_the_time_limit(worker):
+    t0 = time.monotonic()
+    out = worker.run("sandbox_jobs:hang", {}, limits=Limits(seconds=2, memory_mb=600))
+    assert not out.ok and out.kind == "timeout" and "longer than 2 s" in out.error
+    assert time.monotonic() - t0 < 10
+
+
+def test_memory_hog_is_stopped(worker):
+    out = worker.run("sandbox_jobs:hog", {})
+    assert not out.ok and out.kind == "memory" and "600 MB" in out.error
+
+
+def test_segfault_is_a_crash_with_the_signal(worker):
+    out = worker.run("sandbox_jobs:segfault", {})
+    assert not out.ok and out.kind == "crash" and "SIGSEGV" in out.error
+
+
+def test_exception_comes_back_with_its_traceback(worker):
+    out = worker.run("sandbox_jobs:boom", {})
+    assert not out.ok and out.kind == "error" and "boom from the job" in out.error
+    assert "RuntimeError" in out.trace
+
+
+def test_worker_serves_again_after_every_failure(worker):
+    out = worker.run("sandbox_jobs:echo", {"value": "again"})
+    assert out.ok and out.value["value"] == "again"
