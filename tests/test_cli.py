@@ -1,0 +1,56 @@
+"""The command line: eval names the stage on rejection, tasks lists the task files."""
+
+import subprocess
+import sys
+
+from conftest import TINY
+
+BAD = "import os\ndef get_observation(state):\n    return 1\ndef compute_reward(s, a, n):\n    return 0.0\n"
+
+
+def limen(*args, timeout=300):
+    return subprocess.run([sys.executable, "-m", "limen.cli", *args], capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def test_eval_rejects_with_stage_and_reason(tmp_path):
+    f = tmp_path / "bad.py"
+    f.write_text(BAD)
+    r = limen("eval", "--task", "gridworld-easy", "--interface", str(f))
+    assert r.returncode == 2
+    assert "stage 'policy'" in r.stderr and "import os" in r.stderr
+
+
+def test_eval_missing_file_and_unknown_task(tmp_path):
+    r = limen("eval", "--task", "gridworld-easy", "--interface", str(tmp_path / "nope.py"))
+    assert r.returncode == 2 and "not found" in r.stderr
+    f = tmp_path / "x.py"
+    f.write_text(BAD)
+    r = limen("eval", "--task", "no-such-task", "--interface", str(f))
+    assert r.returncode == 2 and "gridworld-easy" in r.stderr
+
+
+def test_eval_trains_and_scores_an_exported_interface(tmp_path, easy):
+    from limen.program import Interface, combine
+
+    f = tmp_path / "default.py"
+    f.write_text(combine(Interface(easy.default_observation, easy.default_reward), "default"))
+    flags = [f"--{k.replace('_', '-')}={v}" for k, v in TINY.items()]
+    r = limen("eval", "--task", "gridworld-easy", "--interface", str(f), *flags)
+    assert r.returncode == 0, r.stderr
+    assert "gridworld-easy: success" in r.stdout and "obs dim 98" in r.stdout
+
+
+def test_tasks_lists_the_three_gridworlds():
+    r = limen("tasks")
+    assert r.returncode == 0
+    for name in ("gridworld-easy", "gridworld-medium", "gridworld-hard"):
+        assert name in r.stdout
+
+
+def test_a_task_file_outside_the_package_is_a_task(tmp_path):
+    f = tmp_path / "my_task.py"
+    f.write_text("from tasks.gridworld_easy import TASK as _easy\n"
+                 "import dataclasses\nTASK = dataclasses.replace(_easy, name='my-task')\n")
+    r = limen("eval", "--task", str(f), "--interface", str(tmp_path / "missing.py"))
+    assert r.returncode == 2 and "interface file not found" in r.stderr

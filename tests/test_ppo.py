@@ -1,0 +1,31 @@
+"""The trainer: its outputs, and real learning on Easy at the task's own budget."""
+
+import numpy as np
+import pytest
+
+from conftest import TINY
+
+from limen.evaluate import evaluate_interface
+from limen.program import Interface
+
+
+def test_outputs_per_seed_curves_and_cascade(easy):
+    budget = easy.budget._replace(**{**TINY, "cascade_threshold": 1.01})
+    r = evaluate_interface(easy, Interface(easy.default_observation, easy.default_reward), budget)
+    assert r["ok"] and r["stage"] == "cascade" and r["passed_cascade"] is False
+    assert len(r["per_seed"]) == TINY["seeds"]
+    assert len(r["curves"]) == 2  # stopped after the cascade's chunks
+    for key in ("eval_success", "train_success", "train_return", "entropy", "steps"):
+        assert key in r["curves"][0]
+    assert np.shape(r["curves"][0]["eval_success"]) == (TINY["seeds"],)
+    assert r["timings"]["compile_s"] > 0 and r["timings"]["run_s"] > 0
+
+
+@pytest.mark.slow
+def test_default_interface_learns_easy_within_its_budget(easy):
+    # The task's full budget (1 M steps), one seed to keep CI time in check.
+    budget = easy.budget._replace(seeds=1, cascade_threshold=0.0)
+    r = evaluate_interface(easy, Interface(easy.default_observation, easy.default_reward), budget)
+    assert r["ok"] and r["stage"] == "full"
+    assert r["steps_per_seed"] >= 1_000_000
+    assert r["fitness"] >= 0.9, r["curves"][-1]
