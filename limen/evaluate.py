@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import time
 import traceback
-from functools import lru_cache
 
 import jax
 import jax.numpy as jnp
@@ -20,10 +19,7 @@ from limen.program import Interface, Rejected, check_interface
 from limen.task import Budget, Task
 
 
-@lru_cache(maxsize=8)
-def _transitions_cached(task_name: str, envs: int, steps: int, seed: int):
-    from limen.task import load_task
-    return sample_transitions(load_task(task_name), envs, steps, seed)
+_TRANSITIONS: dict[int, tuple] = {}  # id(task) -> (task, transitions): one sample per worker
 
 
 def sample_transitions(task: Task, envs: int = 8, steps: int = 24, seed: int = 0):
@@ -56,10 +52,9 @@ def check(task: Task, interface: Interface):
 
 
 def _transitions(task: Task):
-    try:
-        return _transitions_cached(task.name, 8, 24, 0)
-    except ValueError:  # a task loaded from a file path is not in the registry
-        return sample_transitions(task)
+    if id(task) not in _TRANSITIONS:
+        _TRANSITIONS[id(task)] = (task, sample_transitions(task))
+    return _TRANSITIONS[id(task)][1]
 
 
 def evaluate_interface(task: Task, interface: Interface, budget: Budget | None = None,
