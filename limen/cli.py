@@ -78,6 +78,9 @@ def cmd_eval(args) -> int:
     from limen.program import Interface
     from limen.task import load_task
 
+    if not args.no_sandbox:
+        import jax
+        jax.config.update("jax_platforms", "cpu")  # the worker gets the accelerator
     try:
         task = load_task(args.task)
     except ValueError as e:

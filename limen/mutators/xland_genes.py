@@ -91,9 +91,11 @@ def _term_code(name: str, w: float) -> str:
         "sparse": f"{w!r} * jnp.where(met, 1.0 - 0.9 * next_state.step_num / MAX_STEPS, 0.0)",
         "success": f"{w!r} * met",
         "approach": f"{w!r} * same * (d0 - d1)",
-        "adjacent": f"{w!r} * same * ((d1 <= 1) & (d0 > 1))",
-        "facing": f"{w!r} * same * (_facing(next_state) & ~_facing(state))",
-        "pickup": f"{w!r} * (_holding(next_state) > _holding(state))",
+        # Milestones are potential differences (+w on reaching, -w on leaving), so a
+        # policy cannot farm them by stepping in and out.
+        "adjacent": f"{w!r} * same * ((d1 <= 1).astype(jnp.float32) - (d0 <= 1))",
+        "facing": f"{w!r} * same * (_facing(next_state).astype(jnp.float32) - _facing(state))",
+        "pickup": f"{w!r} * (_holding(next_state) - _holding(state))",
         "drop": f"-{w!r} * (_holding(next_state) < _holding(state)) * ~met",
         "step": f"-{w!r}",
     }[name]
