@@ -14,4 +14,4 @@ from limen.task import load_task; from limen.program import Interface, combine
 t = load_task('$t'); print(combine(Interface(t.default_observation, t.default_reward)))" > /tmp/d.py
   python3 -m limen.cli eval --task "$t" --interface /tmp/d.py 2>&1 | grep -v Warn | tee -a "$out/defaults.log"
 done
-bash bench/device_evolve.sh "$out" gridworld-medium 40 330 | tail -30
+[ "${2:-}" = evolve ] && bash bench/device_evolve.sh "$out" gridworld-medium 40 330 | tail -30
