@@ -77,16 +77,13 @@ def train_steps_per_s(task, interface, budget, chunks_to_time=2):
     return trainer.steps_per_chunk * budget.seeds * chunks_to_time / dt, compile_s, c.obs_dim
 
 
-def candidate_seconds(task_name: str, interface, budget: dict) -> dict:
+def candidate_seconds(worker, task_name: str, interface, budget: dict) -> dict:
     """One candidate through the sandboxed worker, exactly as ``limen evolve`` runs it."""
-    from limen.sandbox import Limits, Worker
-
-    with Worker(Limits(1800, 60_000)) as w:
-        t0 = time.perf_counter()
-        out = w.run("limen.evolve:evaluate_job",
-                    {"task": task_name, "observation": interface.observation,
-                     "reward": interface.reward, "budget": budget, "ppo": {}, "seed": 0})
-        wall = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    out = worker.run("limen.evolve:evaluate_job",
+                     {"task": task_name, "observation": interface.observation,
+                      "reward": interface.reward, "budget": budget, "ppo": {}, "seed": 0})
+    wall = time.perf_counter() - t0
     if not out.ok:
         raise RuntimeError(out.error)
     r = out.value
@@ -130,10 +127,17 @@ def main():
         rows[f"ratio_{label}"] = sps / rows["raw_env_steps_per_s"]
 
     if not args.skip_candidates:
-        # A candidate the cascade stops (threshold above any success) and one that goes full.
-        rows["candidate_cascade"] = candidate_seconds(task.name, evolved,
-                                                      {"cascade_threshold": 1.01})
-        rows["candidate_full"] = candidate_seconds(task.name, evolved, {})
+        from limen.sandbox import Limits, Worker
+
+        # As in a run: one worker serves every candidate. The first job pays the worker's
+        # start (imports, sampling states); then a candidate the cascade stops (threshold
+        # above any success) and one that trains the full budget.
+        with Worker(Limits(1800, 60_000)) as w:
+            rows["candidate_first"] = candidate_seconds(w, task.name, default,
+                                                        {"cascade_threshold": 1.01})
+            rows["candidate_cascade"] = candidate_seconds(w, task.name, evolved,
+                                                          {"cascade_threshold": 1.01})
+            rows["candidate_full"] = candidate_seconds(w, task.name, evolved, {})
 
     print(f"\n== {task.name} on {rows['device']} ({budget.num_envs} envs x {budget.seeds} seeds)")
     print(f"raw xminigrid env.step (random actions)  {rows['raw_env_steps_per_s']:>12,.0f} steps/s")
@@ -141,11 +145,11 @@ def main():
         print(f"train, {label:8s} interface (obs {rows[f'obs_dim_{label}']:3d})   "
               f"{rows[f'train_steps_per_s_{label}']:>12,.0f} steps/s   ratio to raw "
               f"{rows[f'ratio_{label}']:.2f}   compile {rows[f'train_compile_s_{label}']:.1f}s")
-    for key in ("candidate_cascade", "candidate_full"):
+    for key in ("candidate_first", "candidate_cascade", "candidate_full"):
         if key in rows:
             c = rows[key]
             print(f"{key:18s} wall {c['wall_s']:6.1f}s = check {c['check_s']:.1f} + compile "
-                  f"{c['compile_s']:.1f} + run {c['run_s']:.1f} (+ worker start); "
+                  f"{c['compile_s']:.1f} + run {c['run_s']:.1f} (+ rest); "
                   f"stage {c['stage']}, {c['steps_per_seed']:,} steps/seed, "
                   f"success {c['fitness']:.2f}")
     if "candidate_full" in rows:

@@ -9,13 +9,14 @@ from __future__ import annotations
 
 import time
 import traceback
+from concurrent.futures import ThreadPoolExecutor
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from limen.ppo import PPOConfig, compile_trainer, make_trainer
-from limen.program import Interface, Rejected, check_interface
+from limen.program import Interface, Rejected, check_interface, run_checks, trace_interface
 from limen.task import Budget, Task
 
 
@@ -70,22 +71,40 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
     out = {"ok": False, "stage": "check", "error": None, "obs_dim": None, "reward_nodes": None,
            "fitness": 0.0, "per_seed": [], "curves": [], "notes": [], "timings": {}}
     say(stage="check")
+    stage = "check"
     try:
-        checked = check(task, interface)
+        trans = _transitions(task)
+        checked = trace_interface(interface, task.constants, lambda: trans)
+        out.update(obs_dim=checked.obs_dim, reward_nodes=checked.reward_nodes)
+        # The jit/finite checks compile beside the trainer: XLA compiles off the GIL.
+        with ThreadPoolExecutor(1) as pool:
+            checks = pool.submit(run_checks, checked, *trans)
+            out["timings"]["check_s"] = time.perf_counter() - t0
+            stage = "compile"
+            say(stage="compile")
+            trainer = make_trainer(task, checked.get_observation, checked.compute_reward,
+                                   checked.obs_dim, budget, cfg)
+            keys = jax.random.split(jax.random.key(seed), budget.seeds)
+            try:
+                _, advance, runner, compile_s = compile_trainer(trainer, keys)
+            except Exception:
+                checks.result()  # a check failure explains a compile failure better
+                raise
+            stage = "check"
+            checked.notes += checks.result()
     except Rejected as e:
-        out.update(stage=e.stage, error=e.message)
+        out.update(stage=e.stage, error=e.message, obs_dim=None)
         out["timings"]["check_s"] = time.perf_counter() - t0
         return out
-    out.update(obs_dim=checked.obs_dim, reward_nodes=checked.reward_nodes, notes=checked.notes)
-    out["timings"]["check_s"] = time.perf_counter() - t0
+    except Exception as e:
+        out.update(stage=stage, error=f"{type(e).__name__}: {e}",
+                   trace=traceback.format_exc(limit=6)[-4000:])
+        out["timings"]["total_s"] = time.perf_counter() - t0
+        return out
+    out["notes"] = checked.notes
 
-    stage = "compile"
+    stage = "cascade"
     try:
-        say(stage="compile")
-        trainer = make_trainer(task, checked.get_observation, checked.compute_reward,
-                               checked.obs_dim, budget, cfg)
-        keys = jax.random.split(jax.random.key(seed), budget.seeds)
-        _, advance, runner, compile_s = compile_trainer(trainer, keys)
         out["timings"]["compile_s"] = compile_s
         run_t0 = time.perf_counter()
         per_seed = np.zeros(budget.seeds)

@@ -211,8 +211,8 @@ def _explain_trace_error(e: Exception, what: str) -> Rejected:
     return Rejected("shape", f"calling {what} on a real state raised {name}: {text}")
 
 
-def check_interface(interface: Interface, constants: dict, transitions) -> Checked:
-    """All stages on real environment states.
+def trace_interface(interface: Interface, constants: dict, transitions) -> Checked:
+    """Stages syntax to shape: load both programs and trace them on one real transition.
 
     ``transitions()`` returns ``(states, actions, next_states)`` batched along axis 0,
     consecutive steps of real rollouts, so φ and R are checked on what training feeds
@@ -220,7 +220,6 @@ def check_interface(interface: Interface, constants: dict, transitions) -> Check
     """
     import jax
     import jax.numpy as jnp
-    import numpy as np
 
     check_static(interface)
     obs_fn = load_function(interface.observation, "observation", OBS_FN, constants)
@@ -260,9 +259,27 @@ def check_interface(interface: Interface, constants: dict, transitions) -> Check
             or rew.dtype == jnp.bool_):
         raise Rejected("shape", f"compute_reward returned dtype {rew.dtype}; return float32")
 
+    def observe(state):
+        return obs_fn(state).astype(jnp.float32)
+
+    def reward(state, action, next_state):
+        return jnp.reshape(rew_fn(state, action, next_state), ()).astype(jnp.float32)
+
+    return Checked(observe, reward, int(obs.shape[0]), reward_node_count(interface.reward), notes)
+
+
+def run_checks(checked: Checked, states, actions, next_states) -> list[str]:
+    """Stages jit and finite: compile φ and R together and run them on real transitions.
+
+    Returns notes (warnings that do not reject). Safe to run beside the trainer's compile.
+    """
+    import jax
+    import numpy as np
+
+    both = jax.jit(lambda s, a, n: (jax.vmap(checked.get_observation)(s),
+                                    jax.vmap(checked.compute_reward)(s, a, n)))
     try:
-        batch_obs = jax.jit(jax.vmap(obs_fn))(states)
-        batch_rew = jax.jit(jax.vmap(rew_fn))(states, actions, next_states)
+        batch_obs, batch_rew = both(states, actions, next_states)
     except Exception as e:
         raise _explain_trace_error(e, "the interface under jax.jit(jax.vmap(...))") from None
     batch_obs, batch_rew = np.asarray(batch_obs, np.float64), np.asarray(batch_rew, np.float64)
@@ -274,16 +291,16 @@ def check_interface(interface: Interface, constants: dict, transitions) -> Check
         raise Rejected("finite", "compute_reward produced NaN or inf on real transitions; guard "
                                  "divisions and logs")
     if np.max(np.abs(batch_obs)) > 1e4:
-        notes.append(f"observation values reach {np.max(np.abs(batch_obs)):.3g}; scale features "
-                     "to about [-1, 1]")
+        return [f"observation values reach {np.max(np.abs(batch_obs)):.3g}; scale features "
+                "to about [-1, 1]"]
+    return []
 
-    def observe(state):
-        return obs_fn(state).astype(jnp.float32)
 
-    def reward(state, action, next_state):
-        return jnp.reshape(rew_fn(state, action, next_state), ()).astype(jnp.float32)
-
-    return Checked(observe, reward, int(obs.shape[0]), reward_node_count(interface.reward), notes)
+def check_interface(interface: Interface, constants: dict, transitions) -> Checked:
+    """Every stage, in order."""
+    checked = trace_interface(interface, constants, transitions)
+    checked.notes += run_checks(checked, *transitions())
+    return checked
 
 
 # ---------------------------------------------------------------- export
