@@ -16,7 +16,8 @@ from dataclasses import asdict, dataclass, field
 
 from limen.archive import Archive
 from limen.mutators import MutationContext, make_mutator
-from limen.program import Interface, Rejected, check_static, combine, reward_node_count
+from limen.program import (Interface, Rejected, check_static, combine, constants_preamble,
+                           reward_node_count)
 from limen.sandbox import Limits, Worker
 from limen.store import RunStore
 from limen.task import load_task
@@ -57,7 +58,8 @@ def _elite(record: dict) -> bool:
     return bool(record.get("ok")) and record.get("obs_dim") is not None
 
 
-def export_text(task_name: str, record: dict) -> str:
+def export_text(task, record: dict) -> str:
+    task_name = task.name
     per_seed = ", ".join(f"{s:.3f}" for s in record.get("per_seed", []))
     header = (f"Interface discovered by LIMEN for task {task_name}\n"
               f"candidate {record['id']} (iteration {record['iteration']}), "
@@ -65,7 +67,12 @@ def export_text(task_name: str, record: dict) -> str:
               f"observation dimension {record['obs_dim']}, reward AST nodes "
               f"{record['reward_nodes']}\n"
               f"Score it again: limen eval --task {task_name} --interface THIS_FILE")
-    return combine(Interface(record["observation"], record["reward"]), header)
+    text = combine(Interface(record["observation"], record["reward"]), header)
+    preamble = constants_preamble(text, task.constants)
+    if preamble:  # after the header comment, before the programs
+        cut = text.index("\n\n") + 2
+        text = text[:cut] + preamble + text[cut:]
+    return text
 
 
 class Evolution:
@@ -137,7 +144,7 @@ class Evolution:
         status = self.archive.add(record) if _elite(record) else "failed"
         best = self.best()
         if best is record:
-            self.store.write_best(export_text(self.s.task, record))
+            self.store.write_best(export_text(self.task, record))
         self.emit("done", record=record, status=status, stats=self.archive.stats(), best=best)
         return record
 

@@ -360,3 +360,27 @@ def combine(interface: Interface, header: str = "") -> str:
     reward_text = ast.unparse(_Rename(clash, "_r").visit(rew)) if clash else interface.reward
     return (head + "# ---- observation program ----\n" + interface.observation.rstrip()
             + "\n\n\n# ---- reward program ----\n" + reward_text.rstrip() + "\n")
+
+
+def constants_preamble(source: str, constants: dict) -> str:
+    """Definitions of the task constants ``source`` uses without defining them.
+
+    Programs may lean on names the task provides (``H``, ``FLOOR``, ``DIRECTIONS``...);
+    an exported file spells them out so it also runs outside LIMEN, e.g. on a robot.
+    """
+    import numpy as np
+
+    tree = ast.parse(source)
+    defined = set(_definitions(tree))
+    used = {n.id for n in ast.walk(tree) if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Load)}
+    lines = []
+    for name in sorted((used - defined) & constants.keys()):
+        value = constants[name]
+        if isinstance(value, (bool, int, float)):
+            lines.append(f"{name} = {value!r}")
+        else:
+            lines.append(f"{name} = jnp.array({np.asarray(value).tolist()!r})")
+    if not lines:
+        return ""
+    return ("import jax.numpy as jnp\n\n# Task constants this interface uses (from the task file)\n"
+            + "\n".join(lines) + "\n\n")

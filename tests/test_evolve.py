@@ -82,7 +82,10 @@ def test_run_goes_on_past_failures_and_exports_the_best(tmp_path):
     assert best["id"] in ("c0000", "c0003")
     text = (tmp_path / "run" / "best_interface.py").read_text()
     assert f"candidate {best['id']}" in text
-    check(load_task("gridworld-easy"), Interface.from_text(text))  # the export runs standalone
+    check(load_task("gridworld-easy"), Interface.from_text(text))
+    plain = {}  # and outside LIMEN: plain Python, no injected constants
+    exec(compile(text, "best_interface.py", "exec"), plain)
+    assert callable(plain["get_observation"]) and callable(plain["compute_reward"])
     assert (tmp_path / "run" / "code" / "c0003.py").is_file()
     assert {"resume", "start", "stage", "done"} <= set(seen)
 
