@@ -132,7 +132,6 @@ class Evolution:
 
     def _finish(self, record: dict, result: dict) -> dict:
         record.update(result)
-        record.setdefault("reward_nodes", None)
         if record.get("reward_nodes") is None:
             try:
                 record["reward_nodes"] = reward_node_count(record["reward"])
