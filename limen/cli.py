@@ -22,13 +22,17 @@ def _budget_overrides(args) -> dict:
     return {k: getattr(args, k) for k in BUDGET_FLAGS if getattr(args, k) is not None}
 
 
-def cmd_evolve(args) -> int:
+def _leave_accelerator_to_worker() -> None:
+    """This process only reads code and keeps records; the sandboxed worker trains and
+    must get the accelerator (and its memory) to itself."""
     import jax
+    jax.config.update("jax_platforms", "cpu")
+
+
+def cmd_evolve(args) -> int:
     from rich.console import Console
 
-    # This process only reads code and keeps records; training runs in the sandboxed
-    # worker, which must get the accelerator to itself.
-    jax.config.update("jax_platforms", "cpu")
+    _leave_accelerator_to_worker()
 
     from limen.display import Progress
     from limen.evolve import Evolution, Settings
@@ -79,8 +83,7 @@ def cmd_eval(args) -> int:
     from limen.task import load_task
 
     if not args.no_sandbox:
-        import jax
-        jax.config.update("jax_platforms", "cpu")  # the worker gets the accelerator
+        _leave_accelerator_to_worker()
     try:
         task = load_task(args.task)
     except ValueError as e:
@@ -110,7 +113,7 @@ def cmd_eval(args) -> int:
     if args.json:
         print(json.dumps(result))
     if not result["ok"]:
-        rejected = result.get("obs_dim") is None
+        rejected = result.get("failure") == "rejected"
         what = "rejected" if rejected else "training failed"
         print(f"error: interface {what} at stage '{result['stage']}': {result['error']}",
               file=sys.stderr)

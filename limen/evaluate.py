@@ -63,7 +63,8 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
     """Check, then train all seeds through the cascade and, if it passes, the full budget.
 
     Returns a JSON-ready dict. A rejected or failed candidate is a result with
-    ``ok: False``, its ``stage`` and ``error``; this function does not raise for them.
+    ``ok: False``, its ``stage``, ``error`` and ``failure`` (``"rejected"`` by a check,
+    ``"error"`` in compile or training); this function does not raise for them.
     """
     budget = budget or task.budget
     say = progress or (lambda **kw: None)
@@ -93,11 +94,11 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
             stage = "check"
             checked.notes += checks.result()
     except Rejected as e:
-        out.update(stage=e.stage, error=e.message, obs_dim=None)
+        out.update(stage=e.stage, error=e.message, obs_dim=None, failure="rejected")
         out["timings"]["check_s"] = time.perf_counter() - t0
         return out
     except Exception as e:
-        out.update(stage=stage, error=f"{type(e).__name__}: {e}",
+        out.update(stage=stage, error=f"{type(e).__name__}: {e}", failure="error",
                    trace=traceback.format_exc(limit=6)[-4000:])
         out["timings"]["total_s"] = time.perf_counter() - t0
         return out
@@ -127,7 +128,7 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
         out["timings"]["run_s"] = time.perf_counter() - run_t0
         out["steps_per_seed"] = out["curves"][-1]["steps"]
     except Exception as e:  # a candidate that breaks training is a result, not a crash
-        out.update(ok=False, stage=stage, error=f"{type(e).__name__}: {e}",
+        out.update(ok=False, stage=stage, error=f"{type(e).__name__}: {e}", failure="error",
                    trace=traceback.format_exc(limit=6)[-4000:])
     out["timings"]["total_s"] = time.perf_counter() - t0
     last = out["curves"][-1] if out["curves"] else {}

@@ -123,10 +123,7 @@ class Evolution:
              "seed": self.s.seed},
             on_progress=lambda **m: self.emit("stage", id=record["id"], **m))
         if out.ok:
-            result = out.value
-            if not result["ok"]:
-                result["failure"] = "rejected" if result.get("obs_dim") is None else "error"
-            return result
+            return out.value
         return {"ok": False, "stage": "sandbox", "error": out.error, "trace": out.trace,
                 "failure": out.kind, "timings": {"total_s": out.seconds}}
 
