@@ -50,14 +50,28 @@ def cmd_evolve(args) -> int:
         settings = Settings(**saved)
         if args.iterations is not None:
             settings.iterations = args.iterations
+        if args.max_cost is not None:
+            settings.max_cost = args.max_cost
     else:
-        settings = Settings(task=args.task, mutator=args.mutator,
-                            iterations=10 if args.iterations is None else args.iterations,
+        iterations = 10 if args.iterations is None else args.iterations
+        if args.iid is not None:
+            iterations = args.iid
+        settings = Settings(task=args.task, mutator=args.mutator, iterations=iterations,
                             seed=args.seed, budget=_budget_overrides(args),
-                            seconds=args.seconds, memory_mb=args.memory_mb)
-    progress = Progress(settings.iterations + 1, console)
+                            seconds=args.seconds, memory_mb=args.memory_mb,
+                            evolve=args.evolve, iid=args.iid is not None,
+                            max_cost=args.max_cost,
+                            max_mutator_failures=args.max_mutator_failures,
+                            llm=_llm_settings(args), prompts=args.prompts,
+                            prices=args.prices, replay=args.replay)
     try:
-        evo = Evolution(settings, store, on_event=progress)
+        evo = Evolution(settings, store)
+    except ValueError as e:  # a bad setting, a missing key: before anything runs
+        console.print(f"[red]error:[/] {e}")
+        return 2
+    progress = Progress(settings.iterations + 1, console)
+    evo.emit = progress
+    try:
         best = evo.run()
     except (ValueError, KeyboardInterrupt) as e:
         progress.close()
@@ -67,6 +81,10 @@ def cmd_evolve(args) -> int:
         console.print(f"[red]error:[/] {e}")
         return 2
     progress.close()
+    if evo.stopped:
+        console.print(f"[yellow]{evo.stopped}[/]")
+    if evo.cost():
+        console.print(f"LLM cost ${evo.cost():.4f}")
     if best is None:
         console.print("[red]no candidate trained successfully[/]")
         return 1
@@ -74,6 +92,44 @@ def cmd_evolve(args) -> int:
     base = f" (default interface {default['fitness']:.3f})" if default else ""
     console.print(f"[bold]best success {best['fitness']:.3f}[/] by {best['id']}{base}; "
                   f"exported to {store.root / 'best_interface.py'}")
+    return 0
+
+
+def _llm_settings(args) -> dict:
+    keys = {"model": args.model, "base_url": args.base_url, "api_key_env": args.api_key_env,
+            "timeout": args.llm_timeout, "max_retries": args.llm_retries,
+            "max_tokens": args.max_tokens, "temperature": args.temperature}
+    return {k: v for k, v in keys.items() if v is not None}
+
+
+def cmd_prompt(args) -> int:
+    """Print the prompt the loop would send next (no model is called)."""
+    import random
+
+    _leave_accelerator_to_worker()
+    from limen.evolve import Evolution, Settings
+    from limen.mutators import prompt
+    from limen.store import RunStore
+
+    store = RunStore(args.run)
+    if not store.exists():
+        print(f"error: no run at {args.run}", file=sys.stderr)
+        return 2
+    saved = store.settings()
+    saved.pop("created", None)
+    s = Settings(**{**saved, "mutator": "offline"})
+    evo = Evolution(s, store)  # its worker starts only when a job runs: never, here
+    evo.records = store.load()
+    for r in evo.records:
+        if r.get("ok") and r.get("obs_dim") is not None:
+            evo.archive.add(r)
+    it = args.iteration if args.iteration is not None else \
+        max((r["iteration"] for r in evo.records), default=0) + 1
+    ctx = evo._context(it, random.Random(f"{s.seed}:{it}"))
+    system, user = prompt.build(ctx, prompt.Templates(args.prompts or s.prompts), s.evolve,
+                                s.iid)
+    print(f"=== system ===\n{system}\n\n=== user (iteration {it}, parent "
+          f"{ctx.parent['id']}) ===\n{user}")
     return 0
 
 
@@ -177,14 +233,43 @@ def main(argv=None) -> int:
     e = sub.add_parser("evolve", help="run an evolution")
     e.add_argument("--task", default="gridworld-easy")
     e.add_argument("--iterations", type=int, default=None, help="mutations after the default (10)")
-    e.add_argument("--mutator", default="offline")
+    e.add_argument("--mutator", default="offline",
+                   choices=("offline", "anthropic", "openai", "replay"),
+                   help="offline needs no key; anthropic reads ANTHROPIC_API_KEY, openai "
+                        "OPENAI_API_KEY; replay re-runs the replies recorded in --replay")
     e.add_argument("--out", required=True, help="run directory")
     e.add_argument("--resume", action="store_true", help="continue the run in --out")
     e.add_argument("--seed", type=int, default=0)
     e.add_argument("--seconds", type=float, default=900.0, help="time limit per candidate")
     e.add_argument("--memory-mb", type=int, default=8192, help="memory limit per candidate")
+    e.add_argument("--evolve", default="joint", choices=("joint", "reward", "obs"),
+                   help="which program evolves; the other stays the task's default")
+    e.add_argument("--iid", type=int, default=None, metavar="N",
+                   help="N independent samples of the default prompt, no feedback")
+    e.add_argument("--max-cost", type=float, default=None, metavar="USD",
+                   help="stop before the next LLM call once this much is spent")
+    e.add_argument("--max-mutator-failures", type=int, default=3,
+                   help="stop after this many failed mutations in a row")
+    g = e.add_argument_group("LLM mutators")
+    g.add_argument("--model", default=None, help="default for anthropic: claude-sonnet-5-5")
+    g.add_argument("--base-url", default=None, help="API endpoint (vLLM, Ollama, OpenRouter ...)")
+    g.add_argument("--api-key-env", default=None, help="variable holding the key")
+    g.add_argument("--llm-timeout", type=float, default=None, help="seconds per attempt (120)")
+    g.add_argument("--llm-retries", type=int, default=None, help="retries on 429/5xx (4)")
+    g.add_argument("--max-tokens", type=int, default=None, help="reply limit (4096)")
+    g.add_argument("--temperature", type=float, default=None, help="sampling temperature (the model's default)")
+    g.add_argument("--prompts", default=None, help="directory overriding limen/prompts/*.md")
+    g.add_argument("--prices", default=None, help="price table overriding the built-in one")
+    g.add_argument("--replay", default=None, metavar="RUN_DIR",
+                   help="for --mutator replay: the recorded run")
     _add_budget_flags(e)
     e.set_defaults(fn=cmd_evolve)
+
+    q = sub.add_parser("prompt", help="print the next mutation prompt of a run")
+    q.add_argument("run")
+    q.add_argument("--iteration", type=int, default=None)
+    q.add_argument("--prompts", default=None)
+    q.set_defaults(fn=cmd_prompt)
 
     v = sub.add_parser("eval", help="train and score one interface")
     v.add_argument("--task", required=True)

@@ -25,6 +25,7 @@ class Progress:
         self.best = None
         self.current = "-"
         self.stage = "-"
+        self.cost = 0.0
         self.live = None
         if self.console.is_terminal:
             self.live = Live(self._status(), console=self.console, refresh_per_second=4,
@@ -35,7 +36,10 @@ class Progress:
         elapsed = time.time() - self.t0
         return (f"[bold]iteration[/] {self.current}/{self.total - 1}  "
                 f"[bold]best[/] {_fmt(self.best)}  [bold]stage[/] {self.stage}  "
-                f"[bold]elapsed[/] {elapsed:.0f}s")
+                f"[bold]elapsed[/] {elapsed:.0f}s" + self._cost())
+
+    def _cost(self) -> str:
+        return f"  [bold]LLM cost[/] ${self.cost:.4f}" if self.cost else ""
 
     def _refresh(self):
         if self.live:
@@ -44,6 +48,7 @@ class Progress:
     def __call__(self, kind: str, **d):
         if kind == "resume":
             self.best = d["best"]["fitness"] if d.get("best") else None
+            self.cost = d.get("cost") or 0.0
             if d["done"]:
                 torn = f", dropped {d['torn']} torn line" if d.get("torn") else ""
                 self.console.print(f"resuming: {d['done']} of {d['total']} candidates already "
@@ -55,8 +60,11 @@ class Progress:
         elif kind == "stage":
             chunk = f" {d['chunk']}/{d['chunks']}" if d.get("chunk") else ""
             self.stage = d["stage"] + chunk
+        elif kind == "stop":
+            self.console.print(f"[yellow]{d['reason']}[/]")
         elif kind == "done":
             r = d["record"]
+            self.cost += float(((r.get("meta") or {}).get("llm") or {}).get("cost_usd") or 0)
             self.best = d["best"]["fitness"] if d.get("best") else self.best
             if r.get("ok"):
                 seeds = " ".join(f"{s:.2f}" for s in r.get("per_seed", []))
@@ -68,7 +76,7 @@ class Progress:
             self.console.print(msg, highlight=False)
             self.console.print(f"     best so far {_fmt(self.best)}, archive "
                                f"{d['stats']['elites']} cells, elapsed "
-                               f"{time.time() - self.t0:.0f}s", style="dim")
+                               f"{time.time() - self.t0:.0f}s" + self._cost(), style="dim")
         self._refresh()
 
     def close(self):

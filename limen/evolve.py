@@ -15,7 +15,7 @@ import traceback
 from dataclasses import asdict, dataclass, field
 
 from limen.archive import Archive
-from limen.mutators import MutationContext, make_mutator
+from limen.mutators import MutationContext, MutationError, make_mutator
 from limen.program import (Interface, Rejected, check_static, combine, constants_preamble,
                            reward_node_count)
 from limen.sandbox import Limits, Worker
@@ -36,6 +36,14 @@ class Settings:
     top_k: int = 3
     diverse_n: int = 2
     failures_n: int = 2
+    evolve: str = "joint"  # joint | reward (φ fixed to the default) | obs (R fixed)
+    iid: bool = False  # every mutation starts from the default with no feedback
+    max_cost: float | None = None  # USD over the whole run, LLM mutators
+    max_mutator_failures: int = 3  # consecutive failed mutations before stopping
+    llm: dict = field(default_factory=dict)  # ClientSettings fields: model, base_url, ...
+    prompts: str | None = None  # directory overriding limen/prompts/*.md
+    prices: str | None = None  # price table overriding limen/mutators/prices.toml
+    replay: str | None = None  # run directory whose replies the replay mutator uses
 
 
 def evaluate_job(task: str, observation: str, reward: str, budget: dict, ppo: dict, seed: int,
@@ -52,6 +60,17 @@ def evaluate_job(task: str, observation: str, reward: str, budget: dict, ppo: di
 
 def _now() -> str:
     return dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")
+
+
+def _cost(record: dict) -> float:
+    return float(((record.get("meta") or {}).get("llm") or {}).get("cost_usd") or 0.0)
+
+
+def make_settings_mutator(s: Settings):
+    from limen.mutators.clients import ClientSettings
+
+    return make_mutator(s.mutator, client=ClientSettings(**s.llm), prompts=s.prompts,
+                        prices=s.prices, replay=s.replay)
 
 
 def _elite(record: dict) -> bool:
@@ -81,8 +100,12 @@ class Evolution:
         self.s = settings
         self.store = store
         self.task = load_task(settings.task)
-        self.mutator = mutator or make_mutator(settings.mutator)
+        if settings.evolve not in ("joint", "reward", "obs"):
+            raise ValueError(f"unknown evolve mode {settings.evolve!r}: joint, reward or obs")
+        self.mutator = mutator or make_settings_mutator(settings)
         self.emit = on_event or (lambda kind, **data: None)
+        self.streak = 0  # consecutive failed mutations in this process
+        self.stopped: str | None = None  # why the run ended early
         self.worker = worker or Worker(Limits(settings.seconds, settings.memory_mb))
         self.archive = Archive()
         self.records: list[dict] = []
@@ -101,6 +124,9 @@ class Evolution:
         for r in self.records:
             if _elite(r):
                 self.archive.add(r)
+
+    def cost(self) -> float:
+        return sum(_cost(r) for r in self.records)
 
     def best(self) -> dict | None:
         scored = [r for r in self.records if _elite(r)]
@@ -157,7 +183,35 @@ class Evolution:
         top = self.archive.top(self.s.top_k)
         diverse = self.archive.diverse(rng, self.s.diverse_n, exclude=[e["id"] for e in top])
         failures = [r for r in self.records if not r.get("ok")][-self.s.failures_n:]
-        return MutationContext(self.task, parent, top, diverse, failures, rng, iteration)
+        if self.s.iid:  # the same prompt every time: the default, nothing learned
+            parent = next((r for r in self.records if r["iteration"] == 0),
+                          self.default_record())
+            top, diverse, failures = [], [], []
+        return MutationContext(self.task, parent, top, diverse, failures, rng, iteration,
+                               self.s.evolve, self.s.iid)
+
+    def _fix_mode(self, record: dict) -> None:
+        """Reward-only runs keep the default φ, observation-only runs the default R."""
+        if self.s.evolve == "reward":
+            record["observation"] = self.task.default_observation
+        elif self.s.evolve == "obs":
+            record["reward"] = self.task.default_reward
+
+    def _mutation_failed(self, record: dict, e: Exception) -> dict:
+        meta = dict(getattr(e, "meta", {}) or {})
+        transcript = meta.pop("transcript", None)
+        if transcript is not None:
+            self.store.write_transcript(record["id"], transcript)
+        record.update(observation="", reward="", note="mutation failed", meta=meta)
+        self.streak += 1
+        if getattr(e, "fatal", False):
+            self.stopped = f"stopped: {e}"
+        elif self.streak >= self.s.max_mutator_failures:
+            self.stopped = (f"stopped after {self.streak} failed mutations in a row; "
+                            f"the last: {e}")
+        trace = "" if isinstance(e, MutationError) else traceback.format_exc()[-3000:]
+        return self._finish(record, {"ok": False, "stage": "mutate", "failure": "mutator",
+                                     "error": f"{type(e).__name__}: {e}", "trace": trace})
 
     def step(self, iteration: int) -> dict:
         cid = f"c{iteration:04d}"
@@ -172,13 +226,15 @@ class Evolution:
             try:
                 proposal = self.mutator.propose(ctx)
             except Exception as e:  # a failed mutation is a recorded failure, not a crash
-                record.update(observation="", reward="", note="mutation failed", meta={})
-                return self._finish(record, {
-                    "ok": False, "stage": "mutate", "failure": "mutator",
-                    "error": f"{type(e).__name__}: {e}", "trace": traceback.format_exc()[-3000:]})
+                return self._mutation_failed(record, e)
+            self.streak = 0
+            meta = dict(proposal.meta)
+            transcript = meta.pop("transcript", None)
+            if transcript is not None:
+                self.store.write_transcript(cid, transcript)
             record.update(observation=proposal.interface.observation,
-                          reward=proposal.interface.reward, note=proposal.note,
-                          meta=proposal.meta)
+                          reward=proposal.interface.reward, note=proposal.note, meta=meta)
+            self._fix_mode(record)
         self.emit("start", id=cid, iteration=iteration, parent=record["parent"],
                   note=record["note"])
         result = self._evaluate(record)
@@ -189,11 +245,19 @@ class Evolution:
         self.restore()
         done = {r["iteration"] for r in self.records}
         self.emit("resume", done=len(done), total=self.s.iterations + 1,
-                  torn=self.store.torn_lines, stats=self.archive.stats(), best=self.best())
+                  torn=self.store.torn_lines, stats=self.archive.stats(), best=self.best(),
+                  cost=self.cost())
         try:
             for iteration in range(self.s.iterations + 1):
-                if iteration not in done:
-                    self.step(iteration)
+                if iteration in done:
+                    continue
+                if self.s.max_cost is not None and self.cost() >= self.s.max_cost:
+                    self.stopped = (f"stopped at the cost limit: ${self.cost():.4f} spent of "
+                                    f"--max-cost ${self.s.max_cost:.4f}")
+                if self.stopped:
+                    self.emit("stop", reason=self.stopped, cost=self.cost())
+                    break
+                self.step(iteration)
         finally:
             self.worker.close()
         return self.best()

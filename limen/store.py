@@ -4,6 +4,7 @@
     candidates.jsonl    one line per finished candidate, appended and fsynced
     code/<id>.py        each candidate's interface, written before it is evaluated
     best_interface.py   the best interface so far, a standalone importable file
+    llm/<id>.json       an LLM mutation's prompt and reply (what ``replay`` reads)
 
 A line is the unit of durability: a process killed mid-write leaves at most one
 torn last line, which :meth:`RunStore.load` drops (and truncates) on resume.
@@ -84,4 +85,10 @@ class RunStore:
     def write_best(self, text: str) -> Path:
         path = self.root / "best_interface.py"
         atomic_write(path, text)
+        return path
+
+    def write_transcript(self, cid: str, transcript: dict) -> Path:
+        (self.root / "llm").mkdir(exist_ok=True)
+        path = self.root / "llm" / f"{cid}.json"
+        atomic_write(path, json.dumps(transcript, indent=1) + "\n")
         return path

@@ -1,13 +1,38 @@
-"""Mutators propose new interfaces from a parent. ``make_mutator`` picks one by name."""
+"""Mutators propose new interfaces from a parent. ``make_mutator`` picks one by name:
 
-from limen.mutators.base import MutationContext, Mutator, Proposal
+    offline     the embedded default: genome edits, no model, no key
+    anthropic   Claude through the official SDK (ANTHROPIC_API_KEY)
+    openai      any OpenAI-compatible chat endpoint (--base-url, OPENAI_API_KEY)
+    replay      the recorded replies of an earlier LLM run (--replay RUN_DIR)
+"""
+
+from limen.mutators.base import MutationContext, MutationError, Mutator, Proposal
+
+NAMES = ("offline", "anthropic", "openai", "replay")
 
 
 def make_mutator(name: str, **options) -> Mutator:
+    """Options: ``client`` (a ClientSettings) and ``prompts``/``prices`` for LLM
+    mutators, ``replay`` (a run directory) for replay."""
     if name == "offline":
         from limen.mutators.offline import OfflineMutator
-        return OfflineMutator(**options)
-    raise ValueError(f"unknown mutator {name!r}; available: offline")
+        return OfflineMutator()
+    if name in ("anthropic", "openai"):
+        from limen.mutators.clients import ClientSettings, make_client
+        from limen.mutators.cost import Prices
+        from limen.mutators.llm import LLMMutator
+        from limen.mutators.prompt import Templates
+
+        settings = options.get("client") or ClientSettings()
+        settings.provider = name
+        return LLMMutator(make_client(settings), Templates(options.get("prompts")),
+                          Prices(options.get("prices")))
+    if name == "replay":
+        from limen.mutators.replay import ReplayMutator
+        if not options.get("replay"):
+            raise ValueError("--mutator replay needs --replay RUN_DIR (a recorded LLM run)")
+        return ReplayMutator(options["replay"])
+    raise ValueError(f"unknown mutator {name!r}; available: {', '.join(NAMES)}")
 
 
-__all__ = ["MutationContext", "Mutator", "Proposal", "make_mutator"]
+__all__ = ["MutationContext", "MutationError", "Mutator", "Proposal", "make_mutator"]

@@ -19,6 +19,8 @@ class MutationContext:
     failures: list = field(default_factory=list)  # recent failed records (stage, error, trace)
     rng: random.Random = field(default_factory=random.Random)
     iteration: int = 0
+    evolve: str = "joint"  # joint | reward | obs: which program the run changes
+    iid: bool = False  # independent samples of one prompt, no feedback
 
 
 class Proposal(NamedTuple):
@@ -35,3 +37,13 @@ class Mutator(Protocol):
 
 def record_interface(record: dict) -> Interface:
     return Interface(record["observation"], record["reward"])
+
+
+class MutationError(RuntimeError):
+    """A mutation that produced no candidate. ``meta`` (the prompt and reply, tokens,
+    cost) is stored with the failed record; ``fatal`` stops the run."""
+
+    def __init__(self, message: str, meta: dict | None = None, fatal: bool = False):
+        super().__init__(message)
+        self.meta = meta or {}
+        self.fatal = fatal

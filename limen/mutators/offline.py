@@ -50,7 +50,8 @@ class OfflineMutator:
             if op:
                 ops.append(op)
         if genome == original:
-            ops.append(self._add_feature(genome, lib, hints, rng) or "no-op")
+            fallback = self._add_term if ctx.evolve == "reward" else self._add_feature
+            ops.append(fallback(genome, lib, hints, rng) or "no-op")
         source = lib.render(genome, hints)
         note = "; ".join(ops)
         return Proposal(Interface(source, source), note, {"genome": genome, "ops": ops})
@@ -58,9 +59,10 @@ class OfflineMutator:
     # --- operators: each edits the genome in place and says what it did, or returns None
 
     def _one(self, genome, lib, hints, ctx, rng):
-        ops = [(self._add_feature, 3), (self._remove_feature, 1), (self._resize_view, 1),
-               (self._add_term, 3), (self._remove_term, 1), (self._reweight, 2),
-               (self._crossover, 1)]
+        obs_ops = [(self._add_feature, 3), (self._remove_feature, 1), (self._resize_view, 1)]
+        reward_ops = [(self._add_term, 3), (self._remove_term, 1), (self._reweight, 2)]
+        ops = {"obs": obs_ops, "reward": reward_ops}.get(
+            ctx.evolve, obs_ops + reward_ops + [(self._crossover, 1)])
         fns, weights = zip(*ops)
         fn = rng.choices(fns, weights)[0]
         if fn is self._crossover:
