@@ -211,6 +211,9 @@ def cmd_show(args) -> int:
     stats = archive.stats()
     console.print(f"elites {stats['elites']}/{stats['cells']}, best {stats['best']}, "
                   f"QD score {stats['qd_score']:.3f}")
+    cost = sum(((r.get("meta") or {}).get("llm") or {}).get("cost_usd") or 0 for r in records)
+    if cost:
+        console.print(f"LLM cost ${cost:.4f}")
     return 0
 
 

@@ -194,3 +194,13 @@ def test_cli_without_a_key_fails_fast_and_writes_nothing(tmp_path):
                        text=True, timeout=120)
     assert p.returncode == 2 and "ANTHROPIC_API_KEY" in p.stdout + p.stderr
     assert not (tmp_path / "run" / "candidates.jsonl").exists()
+
+
+def test_prompt_command_prints_the_next_prompt(recorded, capsys):
+    from limen.cli import main
+
+    root, evo, _ = recorded
+    assert main(["prompt", str(root)]) == 0
+    out = capsys.readouterr().out
+    assert "=== user (iteration 7, parent c00" in out and "## Recent failures" in out
+    assert "c0005 failed at stage `mutate`" in out  # the code-less reply, as feedback
