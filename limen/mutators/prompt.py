@@ -3,6 +3,9 @@ performers, a diverse archive sample, and recent failures.
 
 The wording lives in ``limen/prompts/*.md`` (``string.Template``, ``$name``
 placeholders). A user's ``--prompts DIR`` overrides any of those files.
+Placeholders: system.md: max_obs_dim, allowed_imports, constants; mutate.md:
+task_name, task_description, state_doc, mode_instructions, parent_id, parent, top,
+diverse, failures, answer_functions; mode_*.md and iid.md: task_name, mode.
 """
 
 from __future__ import annotations
@@ -110,7 +113,13 @@ def failure(record: dict) -> str:
     if trace:
         text.append("traceback (tail):\n```\n" + trace[-TRACE_CHARS:] + "\n```")
     if record.get("observation") or record.get("reward"):
-        text.append("its code:\n" + code_of(record, CODE_LINES))
+        error = str(record.get("error"))
+        shown = dict(record)  # show only the program the error names, when it names one
+        if "compute_reward" in error and "get_observation" not in error:
+            shown["observation"] = record.get("reward")
+        elif "get_observation" in error and "compute_reward" not in error:
+            shown["reward"] = record.get("observation")
+        text.append("its code:\n" + code_of(shown, CODE_LINES))
     return "\n\n".join(text)
 
 
