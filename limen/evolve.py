@@ -198,6 +198,7 @@ class Evolution:
             record["reward"] = self.task.default_reward
 
     def _mutation_failed(self, record: dict, e: Exception) -> dict:
+        """Record the failure (with any transcript) and decide whether the run stops."""
         meta = dict(getattr(e, "meta", {}) or {})
         transcript = meta.pop("transcript", None)
         if transcript is not None:
@@ -210,32 +211,46 @@ class Evolution:
             self.stopped = (f"stopped after {self.streak} failed mutations in a row; "
                             f"the last: {e}")
         trace = "" if isinstance(e, MutationError) else traceback.format_exc()[-3000:]
-        return self._finish(record, {"ok": False, "stage": "mutate", "failure": "mutator",
-                                     "error": f"{type(e).__name__}: {e}", "trace": trace})
+        return {"ok": False, "stage": "mutate", "failure": "mutator",
+                "error": f"{type(e).__name__}: {e}", "trace": trace}
+
+    def propose(self, iteration: int) -> tuple[dict, dict | None]:
+        """The candidate of one iteration, and a failure result if mutation failed.
+        ``step`` evaluates it here; a distributed driver evaluates it elsewhere."""
+        cid = f"c{iteration:04d}"
+        if iteration == 0:
+            return self.default_record(), None
+        rng = random.Random(f"{self.s.seed}:{iteration}")
+        ctx = self._context(iteration, rng)
+        record = {"id": cid, "iteration": iteration, "parent": ctx.parent["id"],
+                  "mutator": self.mutator.name}
+        try:
+            proposal = self.mutator.propose(ctx)
+        except Exception as e:  # a failed mutation is a recorded failure, not a crash
+            return record, self._mutation_failed(record, e)
+        self.streak = 0
+        meta = dict(proposal.meta)
+        transcript = meta.pop("transcript", None)
+        if transcript is not None:
+            self.store.write_transcript(cid, transcript)
+        record.update(observation=proposal.interface.observation,
+                      reward=proposal.interface.reward, note=proposal.note, meta=meta)
+        self._fix_mode(record)
+        return record, None
+
+    def should_stop(self) -> str | None:
+        """Why no further candidate should be proposed (cost limit, failures), if so."""
+        if not self.stopped and self.s.max_cost is not None and self.cost() >= self.s.max_cost:
+            self.stopped = (f"stopped at the cost limit: ${self.cost():.4f} spent of "
+                            f"--max-cost ${self.s.max_cost:.4f}")
+        return self.stopped
 
     def step(self, iteration: int) -> dict:
-        cid = f"c{iteration:04d}"
         t0 = time.time()
-        if iteration == 0:
-            record = self.default_record()
-        else:
-            rng = random.Random(f"{self.s.seed}:{iteration}")
-            ctx = self._context(iteration, rng)
-            record = {"id": cid, "iteration": iteration, "parent": ctx.parent["id"],
-                      "mutator": self.mutator.name}
-            try:
-                proposal = self.mutator.propose(ctx)
-            except Exception as e:  # a failed mutation is a recorded failure, not a crash
-                return self._mutation_failed(record, e)
-            self.streak = 0
-            meta = dict(proposal.meta)
-            transcript = meta.pop("transcript", None)
-            if transcript is not None:
-                self.store.write_transcript(cid, transcript)
-            record.update(observation=proposal.interface.observation,
-                          reward=proposal.interface.reward, note=proposal.note, meta=meta)
-            self._fix_mode(record)
-        self.emit("start", id=cid, iteration=iteration, parent=record["parent"],
+        record, failed = self.propose(iteration)
+        if failed is not None:
+            return self._finish(record, failed)
+        self.emit("start", id=record["id"], iteration=iteration, parent=record["parent"],
                   note=record["note"])
         result = self._evaluate(record)
         result["seconds"] = time.time() - t0
@@ -251,10 +266,7 @@ class Evolution:
             for iteration in range(self.s.iterations + 1):
                 if iteration in done:
                     continue
-                if self.s.max_cost is not None and self.cost() >= self.s.max_cost:
-                    self.stopped = (f"stopped at the cost limit: ${self.cost():.4f} spent of "
-                                    f"--max-cost ${self.s.max_cost:.4f}")
-                if self.stopped:
+                if self.should_stop():
                     self.emit("stop", reason=self.stopped, cost=self.cost())
                     break
                 self.step(iteration)
