@@ -159,26 +159,34 @@ class Evolution:
         failures = [r for r in self.records if not r.get("ok")][-self.s.failures_n:]
         return MutationContext(self.task, parent, top, diverse, failures, rng, iteration)
 
+    def propose(self, iteration: int) -> tuple[dict, dict | None]:
+        """The candidate of one iteration, and a failure result if mutation failed.
+        ``step`` evaluates it here; a distributed driver (``limen.distributed``) elsewhere."""
+        cid = f"c{iteration:04d}"
+        if iteration == 0:
+            return self.default_record(), None
+        rng = random.Random(f"{self.s.seed}:{iteration}")
+        ctx = self._context(iteration, rng)
+        record = {"id": cid, "iteration": iteration, "parent": ctx.parent["id"],
+                  "mutator": self.mutator.name}
+        try:
+            proposal = self.mutator.propose(ctx)
+        except Exception as e:  # a failed mutation is a recorded failure, not a crash
+            record.update(observation="", reward="", note="mutation failed", meta={})
+            return record, {
+                "ok": False, "stage": "mutate", "failure": "mutator",
+                "error": f"{type(e).__name__}: {e}", "trace": traceback.format_exc()[-3000:]}
+        record.update(observation=proposal.interface.observation,
+                      reward=proposal.interface.reward, note=proposal.note,
+                      meta=proposal.meta)
+        return record, None
+
     def step(self, iteration: int) -> dict:
         cid = f"c{iteration:04d}"
         t0 = time.time()
-        if iteration == 0:
-            record = self.default_record()
-        else:
-            rng = random.Random(f"{self.s.seed}:{iteration}")
-            ctx = self._context(iteration, rng)
-            record = {"id": cid, "iteration": iteration, "parent": ctx.parent["id"],
-                      "mutator": self.mutator.name}
-            try:
-                proposal = self.mutator.propose(ctx)
-            except Exception as e:  # a failed mutation is a recorded failure, not a crash
-                record.update(observation="", reward="", note="mutation failed", meta={})
-                return self._finish(record, {
-                    "ok": False, "stage": "mutate", "failure": "mutator",
-                    "error": f"{type(e).__name__}: {e}", "trace": traceback.format_exc()[-3000:]})
-            record.update(observation=proposal.interface.observation,
-                          reward=proposal.interface.reward, note=proposal.note,
-                          meta=proposal.meta)
+        record, failed = self.propose(iteration)
+        if failed is not None:
+            return self._finish(record, failed)
         self.emit("start", id=cid, iteration=iteration, parent=record["parent"],
                   note=record["note"])
         result = self._evaluate(record)

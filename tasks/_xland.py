@@ -171,7 +171,7 @@ def xland_task(*, name, description, env_id, goal, rules, init_tiles, max_steps,
     constants.update(EMPTY=0, H=height, W=width, MAX_STEPS=max_steps,
                      DIRECTIONS=jnp.array([[-1, 0], [0, 1], [1, 0], [0, -1]]))
     doc = STATE_DOC.format(H=height, W=width, MAX_STEPS=max_steps)
-    return Task(
+    task = Task(
         name=name,
         description=description + (("\n" + notes) if notes else ""),
         state_doc=doc,
@@ -189,3 +189,54 @@ def xland_task(*, name, description, env_id, goal, rules, init_tiles, max_steps,
         family="xland",
         simulator=(env, params),
     )
+    _add_raw_hooks(task, height, width)
+    return task
+
+
+def raw_fields(height: int, width: int) -> dict:
+    """The raw state a robot-side φ receives, field -> (shape, dtype) (see ``limen.bags``)."""
+    return {"grid": ((height, width, 2), "uint8"), "position": ((2,), "int32"),
+            "direction": ((), "int32"), "pocket": ((2,), "uint8"), "step_num": ((), "int32")}
+
+
+def raw_from_state(state) -> dict:
+    """The raw fields of a (possibly batched) State, as NumPy arrays."""
+    import numpy as np
+    return {"grid": np.asarray(state.grid), "position": np.asarray(state.agent.position),
+            "direction": np.asarray(state.agent.direction),
+            "pocket": np.asarray(state.agent.pocket), "step_num": np.asarray(state.step_num)}
+
+
+def _add_raw_hooks(task: Task, height: int, width: int) -> None:
+    """The ROS bridge's hooks: rebuild a State from raw fields, and decide success from
+    a recorded trajectory by re-checking the goal with the task's own step."""
+    template = task.reset(jax.random.key(0))  # key, goal and rule encodings, carry
+
+    def state_from_raw(raw: dict):
+        agent = template.agent.replace(
+            position=jnp.asarray(raw["position"], jnp.int32).reshape(2),
+            direction=jnp.asarray(raw["direction"], jnp.int32).reshape(()),
+            pocket=jnp.asarray(raw["pocket"], jnp.uint8).reshape(2))
+        return template.replace(grid=jnp.asarray(raw["grid"], jnp.uint8).reshape(height, width, 2),
+                                agent=agent,
+                                step_num=jnp.asarray(raw["step_num"], jnp.int32).reshape(()))
+
+    @jax.jit
+    def _met(grid, position, direction, pocket, step_num, action):
+        def one(g, p, d, k, n, a):
+            state = state_from_raw({"grid": g, "position": p, "direction": d, "pocket": k,
+                                    "step_num": n})
+            return task.step(None, state, a).terminated
+        return jax.vmap(one)(grid, position, direction, pocket, step_num, action)
+
+    def success_from_raw(raw: dict) -> bool:
+        """raw: (T, ...) arrays of the fields above plus ``action`` (T,), the action taken
+        at each step. Success: the goal is met by some step's action."""
+        fields = [jnp.asarray(raw[k]) for k in ("grid", "position", "direction", "pocket",
+                                                  "step_num")]
+        return bool(jnp.any(_met(*fields, jnp.asarray(raw["action"]).astype(jnp.int32))))
+
+    task.raw_fields = raw_fields(height, width)
+    task.state_from_raw = state_from_raw
+    task.success_from_raw = success_from_raw
+    task.raw_from_state = raw_from_state

@@ -1,0 +1,262 @@
+"""Sharing candidate evaluations among several workers: the protocol, without any transport.
+
+The dispatcher (the evolution side) offers jobs; workers (``sim`` nodes) claim one
+at a time; the dispatcher grants each job to its first claimant, reassigns a job
+whose holder stops heartbeating, and keeps the first result per job, ignoring the
+rest. Messages are plain dicts (the ROS nodes send them as JSON), so all of the
+state machine, its timeouts and the dedupe are tested here without ROS.
+
+    dispatcher -> workers   {"type": "offer", "job": id, "payload": {...}}
+                            {"type": "grant", "job": id, "node": name}
+                            {"type": "revoke", "job": id, "node": name}  (holder went silent)
+                            {"type": "done", "job": id}             (answer to a late claim)
+    workers -> dispatcher   {"type": "claim", "job": id, "node": name}
+                            {"type": "heartbeat", "job": id, "node": name}
+                            {"type": "result", "job": id, "node": name, "result": {...}}
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+
+@dataclass
+class Job:
+    id: str
+    payload: dict
+    holder: str | None = None
+    last_beat: float = 0.0
+    last_offer: float = 0.0
+    attempts: int = 0  # grants so far; > 1 means it was reassigned
+    done: bool = False
+    holders: list = field(default_factory=list)  # every node it was granted to
+
+
+class Dispatcher:
+    """The evolution side. ``clock`` is injectable so tests control time."""
+
+    def __init__(self, timeout_s: float = 10.0, reoffer_s: float = 2.0,
+                 clock: Callable[[], float] = time.monotonic):
+        self.timeout_s = timeout_s
+        self.reoffer_s = reoffer_s
+        self.clock = clock
+        self.jobs: dict[str, Job] = {}
+        self.duplicates = 0  # results for a job already done (ignored)
+        self.reassigned = 0
+
+    def offer(self, job_id: str, payload: dict) -> dict:
+        if job_id in self.jobs:
+            raise ValueError(f"job {job_id} was offered already")
+        self.jobs[job_id] = Job(job_id, payload, last_offer=self.clock())
+        return {"type": "offer", "job": job_id, "payload": payload}
+
+    def open(self) -> list[str]:
+        return [j.id for j in self.jobs.values() if not j.done]
+
+    def claim(self, msg: dict) -> dict | None:
+        """Every claim is answered: a grant naming the holder (the claimant, if it was
+        first), or ``done``; an unknown job (from an older run) gets no answer."""
+        job = self.jobs.get(msg["job"])
+        if job is None:
+            return None
+        if job.done:
+            return {"type": "done", "job": job.id}
+        if job.holder is not None:
+            return {"type": "grant", "job": job.id, "node": job.holder}
+        job.holder, job.last_beat = msg["node"], self.clock()
+        job.attempts += 1
+        job.holders.append(msg["node"])
+        return {"type": "grant", "job": job.id, "node": job.holder}
+
+    def heartbeat(self, msg: dict) -> None:
+        job = self.jobs.get(msg["job"])
+        if job is not None and job.holder == msg["node"]:
+            job.last_beat = self.clock()
+
+    def result(self, msg: dict) -> bool:
+        """True for the first result of a job (from any node that held it); False after."""
+        job = self.jobs.get(msg["job"])
+        if job is None or job.done:
+            self.duplicates += 1
+            return False
+        if msg.get("node") not in job.holders:  # never granted to it: not ours to accept
+            return False
+        job.done, job.holder = True, None
+        return True
+
+    def tick(self) -> list[dict]:
+        """Messages due now: revokes for silent holders and offers to repeat."""
+        now, out = self.clock(), []
+        for job in self.jobs.values():
+            if job.done:
+                continue
+            if job.holder is not None and now - job.last_beat > self.timeout_s:
+                out.append({"type": "revoke", "job": job.id, "node": job.holder})
+                job.holder = None
+                self.reassigned += 1
+                job.last_offer = -float("inf")  # offer again right away
+            if job.holder is None and now - job.last_offer >= self.reoffer_s:
+                job.last_offer = now
+                out.append({"type": "offer", "job": job.id, "payload": job.payload})
+        return out
+
+
+class Claimant:
+    """The worker side: at most one job at a time, claimed from the open offers."""
+
+    def __init__(self, node: str):
+        self.node = node
+        self.offers: dict[str, dict] = {}  # job -> payload, not yet taken by anyone
+        self.claiming: str | None = None
+        self.busy: str | None = None
+        self.finished: set[str] = set()
+
+    def _next_claim(self) -> dict | None:
+        if self.busy or self.claiming:
+            return None
+        for job in self.offers:
+            if job not in self.finished:
+                self.claiming = job
+                return {"type": "claim", "job": job, "node": self.node}
+        return None
+
+    def on_offer(self, msg: dict) -> dict | None:
+        """Returns a claim to send, if idle."""
+        if msg["job"] not in self.finished and msg["job"] != self.busy:
+            self.offers[msg["job"]] = msg["payload"]
+        return self._next_claim()
+
+    def on_grant(self, msg: dict) -> tuple[dict | None, dict | None]:
+        """(job to start as {"job", "payload"}, or None; next claim to send, or None)."""
+        job = msg["job"]
+        payload = self.offers.pop(job, None)
+        if msg["node"] == self.node and self.claiming == job and payload is not None:
+            self.claiming, self.busy = None, job
+            return {"job": job, "payload": payload}, None
+        if self.claiming == job:  # someone else was first
+            self.claiming = None
+        return None, self._next_claim()
+
+    def on_done(self, msg: dict) -> dict | None:
+        """The job was finished elsewhere; returns the next claim, if any."""
+        job = msg["job"]
+        self.finished.add(job)
+        self.offers.pop(job, None)
+        if self.claiming == job:
+            self.claiming = None
+        return self._next_claim()
+
+    def on_claim_lost(self) -> dict | None:
+        """A claim got no grant in time (lost message, dispatcher restarted): try again."""
+        self.claiming = None
+        return self._next_claim()
+
+    def finish(self, job: str) -> dict | None:
+        """The job is done here (its result was sent); returns the next claim, if any."""
+        self.finished.add(job)
+        self.offers.pop(job, None)
+        if self.busy == job:
+            self.busy = None
+        return self._next_claim()
+
+
+class DistributedEvolution:
+    """Drives :class:`limen.evolve.Evolution` through a :class:`Dispatcher`.
+
+    Candidates are proposed by the same ``Evolution.propose`` and finished by the same
+    ``Evolution._finish`` as in ``limen evolve``, so the run directory and archive are
+    identical; up to ``parallel`` candidates are out at once (each proposed from the
+    archive as it stands then: asynchronous MAP-Elites). When all are done, one rollout
+    job of the best candidate is offered, if ``rollout`` is set.
+    """
+
+    def __init__(self, evo, dispatcher: Dispatcher, parallel: int = 2, rollout: bool = True):
+        self.evo = evo
+        self.dispatcher = dispatcher
+        self.parallel = max(1, parallel)
+        self.rollout = rollout
+        self.pending: dict[str, dict] = {}  # job id -> record being evaluated remotely
+        self.started: dict[str, float] = {}
+        self.todo: list[int] = []
+        self.rollout_result: dict | None = None
+        self._rollout_offered = False
+
+    def start(self) -> None:
+        self.evo.restore()
+        done = {r["iteration"] for r in self.evo.records}
+        self.todo = [i for i in range(self.evo.s.iterations + 1) if i not in done]
+
+    def _payload(self, record: dict) -> dict:
+        s = self.evo.s
+        return {"kind": "evaluate", "id": record["id"], "task": s.task,
+                "observation": record["observation"], "reward": record["reward"],
+                "budget": s.budget, "ppo": s.ppo, "seed": s.seed,
+                "seconds": s.seconds, "memory_mb": s.memory_mb,
+                "run_dir": str(self.evo.store.root.resolve())}
+
+    def pump(self) -> list[dict]:
+        """Propose while there is room; returns the messages to publish now."""
+        from limen.program import Rejected, check_static, combine, Interface
+
+        out = []
+        while self.todo and len(self.pending) < self.parallel:
+            iteration = self.todo.pop(0)
+            t0 = time.time()
+            record, failed = self.evo.propose(iteration)
+            if failed is None:
+                interface = Interface(record["observation"], record["reward"])
+                try:
+                    check_static(interface)  # cheap and safe here: no need to ship it out
+                except Rejected as e:
+                    failed = {"ok": False, "stage": e.stage, "error": e.message,
+                              "failure": "rejected"}
+            if failed is not None:
+                failed["seconds"] = time.time() - t0
+                self.evo._finish(record, failed)
+                continue
+            self.evo.store.write_code(record["id"], combine(interface, f"candidate {record['id']}"))
+            self.evo.emit("start", id=record["id"], iteration=iteration,
+                          parent=record["parent"], note=record["note"])
+            self.pending[record["id"]] = record
+            self.started[record["id"]] = t0
+            out.append(self.dispatcher.offer(record["id"], self._payload(record)))
+        if not self.todo and not self.pending and self.rollout and not self._rollout_offered:
+            best = self.evo.best()
+            self._rollout_offered = True
+            if best is not None:
+                payload = {**self._payload(best), "kind": "rollout", "fitness": best["fitness"]}
+                out.append(self.dispatcher.offer(f"rollout-{best['id']}", payload))
+        out.extend(self.dispatcher.tick())
+        return out
+
+    def on_result(self, msg: dict) -> bool:
+        """Takes the first result of each job; returns False for a duplicate or stray one."""
+        if not self.dispatcher.result(msg):
+            return False
+        job = msg["job"]
+        if job.startswith("rollout-"):
+            self.rollout_result = {**msg["result"], "node": msg["node"]}
+            return True
+        record = self.pending.pop(job)
+        result = dict(msg["result"])
+        result["seconds"] = time.time() - self.started.pop(job)
+        result["evaluated_by"] = msg["node"]
+        self.evo._finish(record, result)
+        return True
+
+    @property
+    def finished(self) -> bool:
+        if self.todo or self.pending:
+            return False
+        return not self.rollout or (self._rollout_offered and
+                                    (self.rollout_result is not None or self.evo.best() is None))
+
+    def status(self) -> dict:
+        best = self.evo.best()
+        return {"done": len(self.evo.records), "total": self.evo.s.iterations + 1,
+                "pending": sorted(self.pending), "stats": self.evo.archive.stats(),
+                "best": best and {"id": best["id"], "fitness": best["fitness"]},
+                "reassigned": self.dispatcher.reassigned, "duplicates": self.dispatcher.duplicates,
+                "rollout": self.rollout_result, "finished": self.finished}

@@ -1,0 +1,112 @@
+"""``evolve``: the evolution loop as a node; sim nodes evaluate its candidates.
+
+The archive and run directory are those of ``limen evolve`` (same Evolution object);
+only the evaluation goes out over ROS, through ``limen.distributed``.
+"""
+
+from __future__ import annotations
+
+import json
+
+from rclpy.node import Node
+from std_msgs.msg import String
+
+from limen_ros._common import (CANDIDATES, CLAIM_QOS, CLAIMS, PROTOCOL_QOS, RESULTS, STATUS,
+                               from_msg, run, to_msg)
+
+BUDGET_INT = ("cascade_steps", "full_steps", "seeds", "num_envs", "num_steps", "eval_episodes",
+              "chunks")
+
+
+class Evolve(Node):
+    def __init__(self):
+        super().__init__("limen_evolve")
+        import jax
+        jax.config.update("jax_platforms", "cpu")  # this process only keeps records
+
+        from limen.distributed import Dispatcher, DistributedEvolution
+        from limen.evolve import Evolution, Settings
+        from limen.store import RunStore
+
+        p = {name: self.declare_parameter(name, default).value for name, default in [
+            ("task", "gridworld-easy"), ("iterations", 10), ("mutator", "offline"), ("seed", 0),
+            ("out", ""), ("resume", False), ("parallel", 2), ("timeout_s", 10.0),
+            ("reoffer_s", 2.0), ("seconds", 900.0), ("memory_mb", 8192), ("rollout", True),
+            ("ppo", "{}"), ("cascade_threshold", -1.0), *[(k, -1) for k in BUDGET_INT]]}
+        if not p["out"]:
+            raise SystemExit("evolve: set the run directory: --ros-args -p out:=runs/NAME")
+        budget = {k: p[k] for k in (*BUDGET_INT, "cascade_threshold") if p[k] >= 0}
+        store = RunStore(p["out"])
+        if store.exists() and not p["resume"]:
+            raise SystemExit(f"evolve: {p['out']} already holds a run: set -p resume:=true")
+        if store.exists():
+            saved = store.settings()
+            saved.pop("created", None)
+            settings = Settings(**saved)
+            settings.iterations = p["iterations"]
+        else:
+            settings = Settings(task=p["task"], mutator=p["mutator"], iterations=p["iterations"],
+                                seed=p["seed"], budget=budget, ppo=json.loads(p["ppo"]),
+                                seconds=p["seconds"], memory_mb=p["memory_mb"])
+        evo = Evolution(settings, store, on_event=self._event)
+        self.driver = DistributedEvolution(
+            evo, Dispatcher(p["timeout_s"], p["reoffer_s"]), p["parallel"], p["rollout"])
+        self.driver.start()
+        self.pub = self.create_publisher(String, CANDIDATES, PROTOCOL_QOS)
+        self.status_pub = self.create_publisher(String, STATUS, PROTOCOL_QOS)
+        self.create_subscription(String, CLAIMS, self._on_claim, CLAIM_QOS)
+        self.create_subscription(String, RESULTS, self._on_result, PROTOCOL_QOS)
+        self.create_timer(0.2, self._tick)
+        self.done = False
+        self.get_logger().info(f"run {p['out']}: task {settings.task}, "
+                               f"{len(evo.records)} of {settings.iterations + 1} done")
+
+    def _event(self, kind, **data):
+        if kind == "done":
+            r = data["record"]
+            self.get_logger().info(f"{r['id']}: ok={r.get('ok')} fitness={r.get('fitness')} "
+                                   f"by {r.get('evaluated_by', 'here')} ({data['status']})")
+
+    def _send(self, msgs):
+        for m in msgs:
+            self.pub.publish(to_msg(m))
+
+    def _tick(self):
+        self._send(self.driver.pump())
+        if self.driver.finished and not self.done:
+            self._publish_status()
+            self.get_logger().info(f"finished: {json.dumps(self.driver.status()['best'])}")
+            self.done = True
+
+    def _on_claim(self, msg):
+        m = from_msg(msg)
+        if m is None or "job" not in m or "node" not in m:
+            return
+        if m["type"] == "claim":
+            reply = self.driver.dispatcher.claim(m)
+            if reply:
+                self._send([reply])
+        elif m["type"] == "heartbeat":
+            self.driver.dispatcher.heartbeat(m)
+
+    def _on_result(self, msg):
+        m = from_msg(msg)
+        if m is None or m["type"] != "result" or "job" not in m:
+            return
+        if self.driver.on_result(m):
+            self._send([{"type": "done", "job": m["job"]}])
+            if m["job"].startswith("rollout-"):
+                with open(self.driver.evo.store.root / "rollouts.jsonl", "a") as f:
+                    f.write(json.dumps(self.driver.rollout_result) + "\n")
+            self._publish_status()
+
+    def _publish_status(self):
+        self.status_pub.publish(to_msg({"type": "status", **self.driver.status()}))
+
+
+def main(args=None):
+    return run(Evolve, args)
+
+
+if __name__ == "__main__":
+    main()
