@@ -170,6 +170,34 @@ def cmd_tasks(args) -> int:
     return 0
 
 
+def cmd_score(args) -> int:
+    """Re-score a recorded trajectory (a rosbag2 bag from the ROS bridge) offline."""
+    from limen.phi import score
+
+    for path in (args.bag, args.interface):
+        if not Path(path).exists():
+            print(f"error: not found: {path}", file=sys.stderr)
+            return 2
+    out = score(args.bag, args.interface, args.task)
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(f"{out['bag']}: {out['task']} candidate {out['candidate']}, {out['steps']} steps; "
+              f"success {out['success']} (recorded {out['recorded_success']}); "
+              f"obs max |diff| {out['obs_max_abs_diff']:.2e}, reward max |diff| "
+              f"{out['reward_max_abs_diff']:.2e}; {'match' if out['match'] else 'MISMATCH'}")
+    return 0 if out["match"] else 1
+
+
+def _add_score_parser(sub) -> None:
+    c = sub.add_parser("score", help="recompute φ, R and success from a recorded bag")
+    c.add_argument("bag", help="rosbag2 directory written by the limen_ros sim node")
+    c.add_argument("--interface", required=True, help="exported interface .py")
+    c.add_argument("--task", default=None, help="default: the task named in the bag")
+    c.add_argument("--json", action="store_true")
+    c.set_defaults(fn=cmd_score)
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="limen", description=__doc__)
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -206,6 +234,8 @@ def main(argv=None) -> int:
 
     t = sub.add_parser("tasks", help="list the tasks")
     t.set_defaults(fn=cmd_tasks)
+
+    _add_score_parser(sub)
 
     args = p.parse_args(argv)
     return args.fn(args)

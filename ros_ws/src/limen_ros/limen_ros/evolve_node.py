@@ -69,6 +69,8 @@ class Evolve(Node):
 
     def _send(self, msgs):
         for m in msgs:
+            if m["type"] == "revoke":
+                self.get_logger().warning(f"reassigning {m['job']}: {m['node']} went silent")
             self.pub.publish(to_msg(m))
 
     def _tick(self):

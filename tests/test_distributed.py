@@ -1,0 +1,112 @@
+"""The claim/grant/heartbeat protocol: each job evaluated once, reassigned when its holder
+goes silent, duplicates ignored. Plain Python, no ROS."""
+
+import numpy as np
+
+from limen.distributed import Claimant, Dispatcher
+from limen.phi import FrameAssembler
+
+
+class Clock:
+    def __init__(self):
+        self.t = 0.0
+
+    def __call__(self):
+        return self.t
+
+
+def route(dispatcher, claimants, msgs):
+    """Deliver dispatcher messages to every claimant, claims back, until quiet."""
+    started = []
+    while msgs:
+        replies = []
+        for m in msgs:
+            for c in claimants:
+                if m["type"] == "offer":
+                    replies.append(c.on_offer(m))
+                elif m["type"] == "grant":
+                    job, nxt = c.on_grant(m)
+                    if job:
+                        started.append((c.node, job["job"]))
+                    replies.append(nxt)
+                elif m["type"] == "done":
+                    replies.append(c.on_done(m))
+        msgs = [dispatcher.claim(r) for r in replies if r]
+        msgs = [m for m in msgs if m]
+    return started
+
+
+def test_first_claimant_wins_and_the_other_takes_the_next_job():
+    clock = Clock()
+    d = Dispatcher(timeout_s=5, clock=clock)
+    a, b = Claimant("a"), Claimant("b")
+    started = route(d, [a, b], [d.offer("c0", {"x": 0}), d.offer("c1", {"x": 1})])
+    assert sorted(j for _, j in started) == ["c0", "c1"]
+    assert {n for n, _ in started} == {"a", "b"}  # one job each, neither twice
+    assert d.jobs["c0"].attempts == d.jobs["c1"].attempts == 1
+
+
+def test_silent_holder_is_reassigned_and_late_results_are_ignored():
+    clock = Clock()
+    d = Dispatcher(timeout_s=5, reoffer_s=2, clock=clock)
+    a, b = Claimant("a"), Claimant("b")
+    started = route(d, [a], [d.offer("c0", {})])
+    assert started == [("a", "c0")]
+    clock.t = 3
+    d.heartbeat({"job": "c0", "node": "a"})
+    clock.t = 7  # 4 s since a's last beat: still held
+    assert [m["type"] for m in d.tick()] == []
+    clock.t = 8.5  # a is silent past the timeout (it died): revoked and offered again
+    msgs = d.tick()
+    assert [m["type"] for m in msgs] == ["revoke", "offer"] and d.reassigned == 1
+    started = route(d, [b], msgs)
+    assert started == [("b", "c0")]
+    assert d.result({"type": "result", "job": "c0", "node": "b", "result": {}})
+    assert not d.result({"type": "result", "job": "c0", "node": "a", "result": {}})
+    assert not d.result({"type": "result", "job": "c0", "node": "b", "result": {}})
+    assert d.duplicates == 2
+    assert not d.result({"type": "result", "job": "c9", "node": "b", "result": {}})
+    assert d.claim({"type": "claim", "job": "c0", "node": "a"}) == {"type": "done", "job": "c0"}
+
+
+def test_result_from_a_node_never_granted_is_refused():
+    d = Dispatcher(clock=Clock())
+    d.offer("c0", {})
+    assert not d.result({"type": "result", "job": "c0", "node": "x", "result": {}})
+    assert d.open() == ["c0"]
+
+
+def test_unclaimed_offers_are_repeated_for_late_workers():
+    clock = Clock()
+    d = Dispatcher(reoffer_s=2, clock=clock)
+    d.offer("c0", {})
+    clock.t = 1
+    assert d.tick() == []
+    clock.t = 2.5
+    assert [m["job"] for m in d.tick()] == ["c0"]
+
+
+def test_claimant_holds_one_job_and_retries_a_lost_claim():
+    c = Claimant("a")
+    assert c.on_offer({"type": "offer", "job": "c0", "payload": {}})["job"] == "c0"
+    assert c.on_offer({"type": "offer", "job": "c1", "payload": {}}) is None  # claiming c0
+    assert c.on_claim_lost()["job"] == "c0"
+    job, nxt = c.on_grant({"type": "grant", "job": "c0", "node": "a"})
+    assert job["job"] == "c0" and nxt is None and c.busy == "c0"
+    assert c.finish("c0")["job"] == "c1"
+
+
+def test_frame_assembler_drops_bad_input_and_keeps_going():
+    fields = {"qpos": ((3,), np.dtype("float64")), "step": ((), np.dtype("int32"))}
+    f = FrameAssembler(fields, max_skew_s=0.5)
+    assert f.add("qpos", [1.0, 2.0], 0.0)[1].startswith("qpos: 2 values")
+    assert f.add("qpos", [1.0, np.nan, 0.0], 0.0)[1] == "qpos: NaN or inf"
+    assert f.add("what", [1], 0.0)[1] == "unknown"
+    assert f.add("qpos", [1.0, 2.0, 3.0], 0.0) == (None, None)
+    frame, why = f.add("step", [4], 1.0)  # qpos is 1 s old: stale
+    assert frame is None and why.startswith("stale")
+    frame, why = f.add("qpos", [1.0, 2.0, 3.0], 1.1)  # completes with the kept step 4
+    assert why is None and frame["step"].shape == () and int(frame["step"]) == 4
+    assert frame["qpos"].tolist() == [1, 2, 3]
+    assert f.counts == {"frames": 1, "bad_length": 1, "nonfinite": 1, "stale": 1,
+                        "superseded": 0, "unknown": 1}
