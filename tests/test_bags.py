@@ -1,0 +1,41 @@
+"""Bags: the sample bag decodes with rosbags and re-scores; the field mapping round-trips."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rosbags", reason="rosbags not installed (pip install '.[ros]')")
+
+SAMPLE = Path(__file__).resolve().parent.parent / "bags" / "gridworld-easy-c0000"
+
+
+def test_sample_bag_decodes_and_rescores():
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    from limen.phi import score
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    with Reader(SAMPLE / "bag") as r:
+        n = sum(1 for c, _, d in r.messages() if ts.deserialize_cdr(d, c.msgtype) is not None)
+        assert n == r.message_count == 80 * 8
+    out = score(SAMPLE / "bag", SAMPLE / "interface.py")
+    assert out["match"] and out["candidate"] == "c0000" and out["steps"] == 80
+
+
+def test_joint_states_and_float_fields_round_trip(tmp_path):
+    from limen.bags import Trajectory, read_bag, write_bag
+
+    T = 5
+    raw = {"qpos": np.random.rand(T, 7), "qvel": np.random.rand(T, 7),
+           "target": np.random.rand(T, 3), "phase": np.arange(T, dtype=np.int32)}
+    traj = Trajectory(raw, np.random.rand(T, 4).astype(np.float32),
+                      np.random.rand(T, 7).astype(np.float32), np.arange(T, dtype=np.float32),
+                      True, {"candidate": "c0042"})
+    write_bag(tmp_path / "b", traj, "panda-track", dt=0.01)
+    back = read_bag(tmp_path / "b")
+    for k, v in raw.items():
+        np.testing.assert_array_equal(back.raw[k], v)
+    np.testing.assert_array_equal(back.action, traj.action)
+    assert back.success and back.meta["candidate"] == "c0042" and back.meta["task"] == "panda-track"
