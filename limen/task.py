@@ -62,6 +62,15 @@ class Task:
     offline: dict = field(default_factory=dict)  # hints for the offline mutator
     family: str = ""  # which offline feature library applies
     simulator: Any = None  # the underlying environment, e.g. (env, params), for tests and benches
+    ppo: dict = field(default_factory=dict)  # the task's PPOConfig overrides (network, lr, ...)
+    # Robot-side support (MuJoCo tasks; None for gridworlds). A raw record is a dict of
+    # NumPy arrays named as in ``raw_fields`` (name -> shape of one step).
+    raw_fields: dict | None = None
+    state_from_raw: Callable | None = None  # one step's raw dict -> a state φ and R accept
+    raw_from_state: Callable | None = None  # a (JAX) state -> one step's raw dict
+    success_from_raw: Callable | None = None  # raw dict of (T+1, ...) arrays -> bool
+    score_raw: Callable | None = None  # the same -> {"success": bool, task metrics...}
+    native: Callable | None = None  # () -> a plain-MuJoCo simulator (reset(state), step(action))
 
     @property
     def discrete(self) -> bool:
@@ -80,9 +89,14 @@ def list_tasks() -> dict[str, str]:
     """Task name -> module, for every task file under ``tasks/``."""
     found = {}
     for mod in _task_modules():
-        task = getattr(importlib.import_module(mod), "TASK", None)
-        if task is not None:
-            found[task.name] = mod
+        module = importlib.import_module(mod)
+        # A module may name its task without building it (MuJoCo tasks load models lazily).
+        name = getattr(module, "TASK_NAME", None)
+        if name is None:
+            task = getattr(module, "TASK", None)
+            name = task.name if task is not None else None
+        if name is not None:
+            found[name] = mod
     return found
 
 

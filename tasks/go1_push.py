@@ -1,0 +1,317 @@
+"""go1-push: a Unitree Go1 stands at the origin while horizontal pushes hit its torso.
+
+Numbers from the paper's reference implementation (Go1PushRecovery):
+control dt 0.02 s over 5 physics steps of 0.004 s; PD gains Kp 35, Kd 0.5; action =
+joint offsets from the home pose x 0.5 rad; a push of 150-400 N in a uniformly random
+horizontal direction (plus 0.1 x its size upward) every 75 control steps (1.5 s) for
+5 steps (0.1 s), the first at step 75; 500 control steps (10 s); the episode ends when
+the body's up-vector z < 0.3. Success: survived all 500 steps and the mean horizontal
+distance from the origin over the episode < 10 cm.
+
+Difference from the reference: ``info["push_force"]`` is the force being applied
+now (zero between pushes, as the paper's task text for the LLM says), where the
+reference kept the last push's vector. Push directions and sizes are drawn at reset
+(``sim["plan"]``), so a native MuJoCo rollout replays the same episode.
+
+The model is Playground's ``scene_mjx_feetonly_flat_terrain.xml`` (feet-floor
+contacts only) with the menagerie Go1; MJX runs it with ``impl="jax"``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from tasks import _mujoco as mj
+
+TASK_NAME = "go1-push"
+CTRL_DT, SIM_DT = 0.02, 0.004
+N_SUBSTEPS = round(CTRL_DT / SIM_DT)
+KP, KD = 35.0, 0.5
+ACTION_SCALE = 0.5
+PUSH_INTERVAL, PUSH_DURATION = 75, 5
+PUSH_MIN, PUSH_MAX = 150.0, 400.0
+PUSH_UP = 0.1  # vertical component, as a fraction of the push's size
+MAX_STEPS = 500
+FALLEN_UP_Z = 0.3
+SUCCESS_DIST = 0.10
+N_PUSHES = MAX_STEPS // PUSH_INTERVAL  # pushes start at steps 75, 150, ..., 450
+
+RAW_FIELDS = {  # name -> shape of one step's raw record (also state.data / state.info)
+    "qpos": (19,), "qvel": (18,), "ctrl": (12,), "actuator_force": (12,),
+    "gyro": (3,), "gravity": (3,), "local_linvel": (3,), "upvector": (3,),
+    "pos_xy": (2,), "height": (), "heading": (), "push_force": (3,), "last_act": (12,),
+    "step_count": (), "push_count": (), "cum_pos_error": (),
+}
+
+STATE_DOC = """\
+## The state your functions receive (Unitree Go1, MuJoCo MJX)
+`state.data` (simulator arrays) and `state.info` (pre-computed readings), JAX arrays:
+| field | shape | meaning |
+|---|---|---|
+| `state.data.qpos` | (19,) | [x, y, z, qw, qx, qy, qz, 12 joint angles] (legs FR, FL, RR, RL x hip, thigh, calf) |
+| `state.data.qvel` | (18,) | [vx, vy, vz (world), wx, wy, wz (body), 12 joint velocities] |
+| `state.data.ctrl` | (12,) | current PD joint targets = DEFAULT_POSE + ACTION_SCALE * action |
+| `state.data.actuator_force` | (12,) | joint torques (N m) |
+| `state.info["gravity"]` | (3,) | gravity direction in the body frame ([0, 0, -1] upright) |
+| `state.info["gyro"]` | (3,) | body angular velocity (rad/s, IMU) |
+| `state.info["local_linvel"]` | (3,) | body-frame linear velocity (m/s) |
+| `state.info["upvector"]` | (3,) | body up-axis in the world; `upvector[2] < 0.3` ends the episode |
+| `state.info["pos_xy"]` | (2,) | horizontal offset from the origin (m), the point to hold |
+| `state.info["height"]` | () | trunk height (m), about 0.278 standing |
+| `state.info["heading"]` | () | yaw (rad); the start heading is 0 |
+| `state.info["push_force"]` | (3,) | push being applied now (N; 150-400 N horizontal, zero between pushes) |
+| `state.info["last_act"]` | (12,) | previous action |
+| `state.info["step_count"]` | () int32 | control steps taken (episode ends at MAX_STEPS = 500) |
+| `state.info["push_count"]` | () | pushes so far |
+| `state.info["cum_pos_error"]` | () | sum of distances from the origin so far |
+Pushes start every PUSH_INTERVAL = 75 steps (first at 75) and last PUSH_DURATION = 5 steps.
+Actions: 12 continuous values in [-1, 1] (clipped), joint offsets from DEFAULT_POSE x 0.5 rad.
+Constants defined for you: DEFAULT_POSE (12,), ACTION_SCALE, CTRL_DT = 0.02, MAX_STEPS,
+PUSH_INTERVAL, PUSH_DURATION, STANDING_HEIGHT, SUCCESS_DIST = 0.1.
+Success: not fallen for all 500 steps and mean |pos_xy| < 0.1 m.
+Write `get_observation(state)` -> 1-D float32 array (at most 512 values) and
+`compute_reward(state, action, next_state)` -> float32 scalar, with `jax` and `jax.numpy as jnp`
+only: no Python `if`/`while` on array values (use `jnp.where`), no numpy, no I/O.
+Read only `state.data` and `state.info` (the same fields exist on the robot).
+"""
+
+# The raw proprioceptive state (52 values), as the reference environment observes.
+DEFAULT_OBSERVATION = '''\
+import jax.numpy as jnp
+
+
+def get_observation(state):
+    info = state.info
+    return jnp.concatenate([
+        info["local_linvel"],
+        info["gyro"],
+        info["gravity"],
+        state.data.qpos[7:] - DEFAULT_POSE,
+        state.data.qvel[6:],
+        info["last_act"],
+        info["pos_xy"],
+        jnp.reshape(info["height"], (1,)),
+        jnp.reshape(info["heading"], (1,)),  # error from the start heading, 0
+        info["push_force"] / 100.0,
+    ])
+'''
+
+# Sparse success: 1 on each step that meets the success condition (upright, within 10 cm).
+DEFAULT_REWARD = '''\
+import jax.numpy as jnp
+
+
+def compute_reward(state, action, next_state):
+    upright = next_state.info["upvector"][2] >= 0.3
+    near = jnp.linalg.norm(next_state.info["pos_xy"]) < SUCCESS_DIST
+    return jnp.where(upright & near, 1.0, 0.0)
+'''
+
+
+def load_model():
+    """The Go1 MjModel with the task's timestep and PD gains."""
+    pg, go1 = mj.playground_dir(), mj.menagerie_dir("unitree_go1")
+    xmls = pg / "locomotion" / "go1" / "xmls"
+    model = mj.load_model(xmls / "scene_mjx_feetonly_flat_terrain.xml",
+                          [(xmls, "*.xml"), (xmls / "assets", "*"), (go1, "*.xml"),
+                           (go1 / "assets", "*")])
+    model.opt.timestep = SIM_DT
+    model.opt.ccd_iterations = 20  # as Playground's Go1 environments set it
+    model.dof_damping[6:] = KD
+    model.actuator_gainprm[:, 0] = KP
+    model.actuator_biasprm[:, 1] = -KP
+    return model
+
+
+class _Model:
+    """Indices and constants read once from the MjModel."""
+
+    def __init__(self, model):
+        home = model.keyframe("home").qpos.copy()
+        self.home = home
+        self.default_pose = home[7:].copy()
+        self.torso = model.body("trunk").id
+        self.imu = model.site("imu").id
+        self.sensors = mj.sensor_slices(model, ("gyro", "local_linvel", "upvector"))
+        self.origin = home[:2].copy()
+
+
+def _readings(d, ix: _Model, xp):
+    """The info readings of data ``d`` (MjData or mjx.Data; xp numpy or jax.numpy)."""
+    s = d.sensordata
+    qpos = d.qpos
+    pos_xy = qpos[0:2] - ix.origin
+    return {
+        "gyro": s[ix.sensors["gyro"]],
+        "gravity": d.site_xmat[ix.imu].reshape(3, 3).T @ xp.array([0.0, 0.0, -1.0]),
+        "local_linvel": s[ix.sensors["local_linvel"]],
+        "upvector": s[ix.sensors["upvector"]],
+        "pos_xy": pos_xy,
+        "height": qpos[2],
+        "heading": mj.yaw(qpos[3:7], xp),
+    }
+
+
+def _push(step_count, plan, prev, xp):
+    """The push applied at control step ``step_count`` (1-based) and the pushes so far."""
+    phase = step_count % PUSH_INTERVAL
+    index = xp.clip(step_count // PUSH_INTERVAL - 1, 0, N_PUSHES - 1)
+    active = (phase < PUSH_DURATION) & (step_count >= PUSH_INTERVAL)
+    force = xp.where(active, plan[index], xp.zeros(3))
+    starts = (phase == 0) & (step_count >= PUSH_INTERVAL)
+    return force, prev + starts
+
+
+def make(max_steps: int = MAX_STEPS, budget=None):
+    """Build the task (``max_steps`` below 500 only for tests)."""
+    import jax
+    import jax.numpy as jnp
+
+    from limen.task import Budget, EnvStep, Task
+
+    _, mjx = mj.require_mujoco()
+    mujoco = mj.require_mujoco()[0]
+    model = load_model()
+    ix = _Model(model)
+    mjx_model = mjx.put_model(model, impl="jax")
+    d0 = mujoco.MjData(model)
+    d0.qpos[:], d0.ctrl[:] = ix.home, ix.default_pose
+    mujoco.mj_forward(model, d0)
+    template = jax.tree.map(jnp.asarray, mjx.put_data(model, d0, impl="jax"))
+    template_info = {k: jnp.asarray(v, jnp.float32) for k, v in _readings(d0, ix, np).items()}
+    default_pose = jnp.asarray(ix.default_pose, jnp.float32)
+    torso = ix.torso
+
+    def reset(key):
+        k_dir, k_mag = jax.random.split(key)
+        angle = jax.random.uniform(k_dir, (N_PUSHES,), minval=0.0, maxval=2 * math.pi)
+        size = jax.random.uniform(k_mag, (N_PUSHES,), minval=PUSH_MIN, maxval=PUSH_MAX)
+        plan = jnp.stack([jnp.cos(angle), jnp.sin(angle), jnp.full_like(angle, PUSH_UP)],
+                         -1) * size[:, None]
+        info = {**template_info, "push_force": jnp.zeros(3), "last_act": jnp.zeros(12),
+                "step_count": jnp.array(0, jnp.int32), "push_count": jnp.array(0.0, jnp.float32),
+                "cum_pos_error": jnp.array(0.0, jnp.float32)}
+        return mj.State(mj.data_view(template), info, {"data": template, "plan": plan})
+
+    def step(key, state, action):
+        del key  # the episode's randomness was drawn at reset
+        action = jnp.clip(action, -1.0, 1.0)
+        info = state.info
+        step_count = info["step_count"] + 1
+        force, push_count = _push(step_count, state.sim["plan"], info["push_count"], jnp)
+        d = state.sim["data"]
+        d = d.replace(xfrc_applied=jnp.zeros_like(d.xfrc_applied).at[torso, :3].set(force))
+        d = d.replace(ctrl=default_pose + ACTION_SCALE * action)
+        d = jax.lax.fori_loop(0, N_SUBSTEPS, lambda _, x: mjx.step(mjx_model, x), d)
+        read = _readings(d, ix, jnp)
+        dist = jnp.linalg.norm(read["pos_xy"])
+        info = {**read, "push_force": force, "last_act": action, "step_count": step_count,
+                "push_count": push_count, "cum_pos_error": info["cum_pos_error"] + dist}
+        fell = read["upvector"][2] < FALLEN_UP_Z
+        nxt = mj.State(mj.data_view(d), info, {"data": d, "plan": state.sim["plan"]})
+        done = fell | (step_count >= max_steps)
+        return EnvStep(nxt, done, fell, jnp.stack([dist, fell.astype(jnp.float32)]))
+
+    def success(metric_sum, length, last):
+        return (length >= max_steps) & (last[1] == 0) & (metric_sum[0] / length < SUCCESS_DIST)
+
+    def success_from_raw(raw: dict) -> bool:
+        return score_raw(raw)["success"]
+
+    def score_raw(raw: dict) -> dict:
+        """Success from a recorded trajectory: ``raw[k]`` is (T+1, ...), states 0..T."""
+        dist = np.linalg.norm(np.asarray(raw["pos_xy"])[1:], axis=-1)
+        up = np.asarray(raw["upvector"])[1:, 2]
+        steps = len(dist)
+        survived = steps >= max_steps and bool(np.all(up >= FALLEN_UP_Z))
+        mean = float(dist.mean()) if steps else float("inf")
+        return {"success": bool(survived and mean < SUCCESS_DIST), "mean_dist": mean,
+                "steps": steps, "survived": survived}
+
+    def native():
+        return NativeGo1(load_model(), max_steps)
+
+    constants = {"DEFAULT_POSE": default_pose, "ACTION_SCALE": ACTION_SCALE, "CTRL_DT": CTRL_DT,
+                 "MAX_STEPS": max_steps, "PUSH_INTERVAL": PUSH_INTERVAL,
+                 "PUSH_DURATION": PUSH_DURATION, "STANDING_HEIGHT": float(ix.home[2]),
+                 "SUCCESS_DIST": SUCCESS_DIST}
+    return Task(
+        name=TASK_NAME,
+        description=("Go1 quadruped: stand at the origin through 150-400 N pushes every 1.5 s; "
+                     "success = survive 500 steps with mean distance from the origin < 10 cm."),
+        state_doc=STATE_DOC,
+        default_observation=DEFAULT_OBSERVATION,
+        default_reward=DEFAULT_REWARD,
+        reset=reset,
+        step=step,
+        success=success,
+        num_actions=None,
+        action_dim=int(model.nu),
+        max_steps=max_steps,
+        # Reference (configs/go1_push_recovery.yaml): 4096 envs, cascade 6 M, full 30 M steps,
+        # 3 seeds, cascade threshold 0.01; unroll 20, 32 minibatches, 4 epochs.
+        budget=budget or Budget(cascade_steps=6_000_000, full_steps=30_000_000,
+                                cascade_threshold=0.01, seeds=3, num_envs=4096, num_steps=20,
+                                eval_episodes=64, chunks=10),
+        metric_size=2,
+        constants=constants,
+        family="mujoco",
+        simulator=(model, mjx_model),
+        ppo={"lr": 3e-4, "gamma": 0.97, "gae_lambda": 0.95, "ent_coef": 0.01,
+             "max_grad_norm": 1.0, "update_epochs": 4, "num_minibatches": 32,
+             "hidden": (512, 256, 128), "activation": "swish", "anneal_lr": False},
+        raw_fields=RAW_FIELDS,
+        state_from_raw=mj.state_from_raw,
+        raw_from_state=mj.flatten_raw,
+        success_from_raw=success_from_raw,
+        score_raw=score_raw,
+        native=native,
+    )
+
+
+class NativeGo1(mj.NativeSim):
+    """go1-push in plain MuJoCo: same push plan, same control, float64."""
+
+    def __init__(self, model, max_steps: int = MAX_STEPS):
+        super().__init__(model)
+        self.ix = _Model(model)
+        self.max_steps = max_steps
+
+    def reset(self, state) -> dict:
+        self.load(state)
+        self.plan = np.asarray(state.sim["plan"], np.float64)
+        self.info = {k: np.asarray(v) for k, v in state.info.items()}
+        return self.raw()
+
+    def raw(self) -> dict:
+        d = self.data
+        return {"qpos": d.qpos.copy(), "qvel": d.qvel.copy(), "ctrl": d.ctrl.copy(),
+                "actuator_force": d.actuator_force.copy(), **self.info}
+
+    def step(self, action) -> tuple[dict, bool]:
+        """Apply one action; the next raw record and whether the episode is over."""
+        action = np.clip(np.asarray(action, np.float64), -1.0, 1.0)
+        step_count = int(self.info["step_count"]) + 1
+        force, push_count = _push(step_count, self.plan, float(self.info["push_count"]), np)
+        self.data.xfrc_applied[:] = 0.0
+        self.data.xfrc_applied[self.ix.torso, :3] = force
+        self.substeps(self.ix.default_pose + ACTION_SCALE * action, N_SUBSTEPS)
+        read = _readings(self.data, self.ix, np)
+        dist = float(np.linalg.norm(read["pos_xy"]))
+        self.info = {**{k: np.asarray(v, np.float64) for k, v in read.items()},
+                     "push_force": np.asarray(force, np.float64), "last_act": action,
+                     "step_count": np.int32(step_count), "push_count": np.float64(push_count),
+                     "cum_pos_error": np.float64(self.info["cum_pos_error"] + dist)}
+        fell = read["upvector"][2] < FALLEN_UP_Z
+        return self.raw(), bool(fell or step_count >= self.max_steps)
+
+
+def __getattr__(name):
+    # Built on first use, so listing tasks needs neither MuJoCo nor a model load.
+    if name == "TASK":
+        global TASK
+        TASK = make()
+        return TASK
+    raise AttributeError(name)
