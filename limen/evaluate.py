@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from limen.ppo import PPOConfig, compile_trainer, make_trainer
+from limen.ppo import PPOConfig, compile_trainer, config_for, make_trainer
 from limen.program import Interface, Rejected, check_interface, run_checks, trace_interface
 from limen.task import Budget, Task
 
@@ -59,14 +59,18 @@ def _transitions(task: Task):
 
 
 def evaluate_interface(task: Task, interface: Interface, budget: Budget | None = None,
-                       cfg: PPOConfig = PPOConfig(), seed: int = 0, progress=None) -> dict:
+                       cfg: PPOConfig | None = None, seed: int = 0, progress=None,
+                       policy_dir=None) -> dict:
     """Check, then train all seeds through the cascade and, if it passes, the full budget.
 
     Returns a JSON-ready dict. A rejected or failed candidate is a result with
     ``ok: False``, its ``stage``, ``error`` and ``failure`` (``"rejected"`` by a check,
     ``"error"`` in compile or training); this function does not raise for them.
+    ``cfg`` defaults to the task's PPO settings. With ``policy_dir``, the trained policy
+    of the best seed is saved there (:mod:`limen.policy`) and ``out["policy"]`` names it.
     """
     budget = budget or task.budget
+    cfg = cfg or config_for(task)
     say = progress or (lambda **kw: None)
     t0 = time.perf_counter()
     out = {"ok": False, "stage": "check", "error": None, "obs_dim": None, "reward_nodes": None,
@@ -130,6 +134,8 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
     except Exception as e:  # a candidate that breaks training is a result, not a crash
         out.update(ok=False, stage=stage, error=f"{type(e).__name__}: {e}", failure="error",
                    trace=traceback.format_exc(limit=6)[-4000:])
+    if policy_dir is not None and out["ok"]:
+        out["policy"] = str(save_best_policy(policy_dir, task, interface, checked, runner, out, cfg))
     out["timings"]["total_s"] = time.perf_counter() - t0
     last = out["curves"][-1] if out["curves"] else {}
     if last and max(last.get("nonfinite_obs", [0])) > 0:
@@ -137,3 +143,28 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
     if last and max(last.get("nonfinite_reward", [0])) > 0:
         out["notes"].append("compute_reward gave NaN/inf during training (replaced by 0)")
     return out
+
+
+def save_best_policy(directory, task: Task, interface: Interface, checked, runner, out: dict,
+                     cfg: PPOConfig):
+    """Save the parameters of the seed with the best final success, and the interface."""
+    from dataclasses import asdict
+
+    from limen.policy import save_policy
+    from limen.program import combine, constants_preamble
+
+    best = int(np.argmax(out["per_seed"])) if out["per_seed"] else 0
+    pick = lambda tree: jax.tree.map(lambda x: np.asarray(x[best]), tree)  # noqa: E731
+    params = pick(runner.params)
+    norm = cfg.normalize_obs if cfg.normalize_obs is not None else not task.discrete
+    stats = pick(runner.obs_stats)[:2] if norm else None
+    text = combine(interface, f"interface the policy was trained with (task {task.name})")
+    preamble = constants_preamble(text, task.constants)
+    if preamble:
+        cut = text.index("\n\n") + 2
+        text = text[:cut] + preamble + text[cut:]
+    config = {**asdict(cfg), "discrete": task.discrete, "task": task.name, "seed_index": best,
+              "success": out["per_seed"][best] if out["per_seed"] else None}
+    return save_policy(directory, params, obs_dim=checked.obs_dim,
+                       action_dim=task.action_dim or task.num_actions, config=config,
+                       obs_norm=stats, interface_source=text)

@@ -36,18 +36,19 @@ class Settings:
     top_k: int = 3
     diverse_n: int = 2
     failures_n: int = 2
+    save_policies: bool = False  # keep each trained candidate's best policy in policies/<id>/
 
 
 def evaluate_job(task: str, observation: str, reward: str, budget: dict, ppo: dict, seed: int,
-                 progress=None) -> dict:
+                 progress=None, policy_dir: str | None = None) -> dict:
     """What the sandboxed worker runs for one candidate."""
     from limen.evaluate import evaluate_interface
-    from limen.ppo import PPOConfig
+    from limen.ppo import config_for
 
     t = load_task(task)
-    cfg = PPOConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in ppo.items()})
+    cfg = config_for(t, **ppo)
     return evaluate_interface(t, Interface(observation, reward), t.budget._replace(**budget),
-                              cfg, seed=seed, progress=progress)
+                              cfg, seed=seed, progress=progress, policy_dir=policy_dir)
 
 
 def _now() -> str:
@@ -120,7 +121,9 @@ class Evolution:
             "limen.evolve:evaluate_job",
             {"task": self.s.task, "observation": record["observation"],
              "reward": record["reward"], "budget": self.s.budget, "ppo": self.s.ppo,
-             "seed": self.s.seed},
+             "seed": self.s.seed,
+             "policy_dir": (str(self.store.root / "policies" / record["id"])
+                            if self.s.save_policies else None)},
             on_progress=lambda **m: self.emit("stage", id=record["id"], **m))
         if out.ok:
             return out.value

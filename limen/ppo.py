@@ -1,4 +1,4 @@
-"""The fixed inner loop: PPO in the PureJaxRL style.
+"""The fixed inner loop: PPO in the PureJaxRL style, discrete or continuous actions.
 
 ``make_trainer`` returns two jitted functions over a batch of seeds (``jax.vmap`` on
 accelerators):
@@ -7,6 +7,12 @@ accelerators):
 on fresh evaluation episodes. The same compiled ``advance`` serves every chunk, so
 a candidate compiles once whatever its budget: the cascade is the first chunks of
 the full run, not a second training.
+
+Continuous actions (MuJoCo tasks): a Gaussian policy with a state-independent log
+std, actions clipped to [-1, 1] for the environment, running observation
+normalisation (statistics updated after each update's epochs, so a rollout and its
+loss see the same ones), and the critic's value of the final state added to the
+reward where an episode is cut by its time limit rather than ended.
 """
 
 from __future__ import annotations
@@ -37,11 +43,21 @@ class PPOConfig:
     max_grad_norm: float = 0.5
     update_epochs: int = 2
     num_minibatches: int = 16
-    hidden: tuple = (256, 256)  # actor and critic MLPs, tanh
+    hidden: tuple = (256, 256)  # actor MLP (and critic unless critic_hidden is given)
+    critic_hidden: tuple | None = None
+    activation: str = "tanh"  # tanh, swish or relu
+    normalize_obs: bool | None = None  # running mean/var of φ; None: on for continuous actions
+    init_log_std: float = -0.5  # Gaussian policies: initial log std of every action
     # How the seeds share one compiled graph: "vmap" (in parallel), "map" (one after
     # another, lax.map) or "auto": vmap on accelerators, map on CPU, where XLA:CPU
     # wedges its thread pool on a vmapped scan of gradient steps (seen with jax 0.10.2).
     seed_batching: str = "auto"
+
+
+def config_for(task: Task, **overrides) -> PPOConfig:
+    """The task's own PPO settings (``task.ppo``) with ``overrides`` on top."""
+    merged = {**getattr(task, "ppo", {}), **overrides}
+    return PPOConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in merged.items()})
 
 
 def _dense_init(key, n_in, n_out, scale):
@@ -58,20 +74,57 @@ def init_mlp(key, sizes, last_scale):
     return layers
 
 
-def mlp(layers, x):
+ACTIVATIONS = {"tanh": jnp.tanh, "swish": jax.nn.swish, "relu": jax.nn.relu}
+
+
+def mlp(layers, x, act=jnp.tanh):
     for layer in layers[:-1]:
-        x = jnp.tanh(x @ layer["w"] + layer["b"])
+        x = act(x @ layer["w"] + layer["b"])
     return x @ layers[-1]["w"] + layers[-1]["b"]
 
 
-def init_policy(key, obs_dim, num_actions, hidden):
+def init_policy(key, obs_dim, num_actions, hidden, critic_hidden=None, log_std=None):
+    """Actor and critic MLPs; ``log_std`` (a float) adds a Gaussian's log std parameter."""
     ka, kc = jax.random.split(key)
-    return {"actor": init_mlp(ka, (obs_dim, *hidden, num_actions), 0.01),
-            "critic": init_mlp(kc, (obs_dim, *hidden, 1), 1.0)}
+    params = {"actor": init_mlp(ka, (obs_dim, *hidden, num_actions), 0.01),
+              "critic": init_mlp(kc, (obs_dim, *(critic_hidden or hidden), 1), 1.0)}
+    if log_std is not None:
+        params["log_std"] = jnp.full((num_actions,), log_std, jnp.float32)
+    return params
 
 
-def policy_apply(params, obs):
-    return mlp(params["actor"], obs), mlp(params["critic"], obs)[..., 0]
+def policy_apply(params, obs, act=jnp.tanh):
+    return mlp(params["actor"], obs, act), mlp(params["critic"], obs, act)[..., 0]
+
+
+def init_obs_stats(obs_dim):
+    """Running (mean, var, count) of observations; count starts near 0."""
+    return (jnp.zeros((obs_dim,), jnp.float32), jnp.ones((obs_dim,), jnp.float32),
+            jnp.array(1e-4, jnp.float32))
+
+
+def update_obs_stats(stats, batch):
+    """Merge a (N, D) batch into running statistics (parallel Welford)."""
+    mean, var, count = stats
+    n = batch.shape[0]
+    b_mean, b_var = batch.mean(0), batch.var(0)
+    total = count + n
+    delta = b_mean - mean
+    m2 = var * count + b_var * n + delta ** 2 * count * n / total
+    return mean + delta * n / total, m2 / total, total
+
+
+def normalize_obs(stats, obs):
+    mean, var, _ = stats
+    return jnp.clip((obs - mean) / jnp.sqrt(var + 1e-8), -10.0, 10.0)
+
+
+LOG_2PI = math.log(2 * math.pi)
+
+
+def gaussian_logp(mu, log_std, a):
+    z = (a - mu) * jnp.exp(-log_std)
+    return -0.5 * jnp.sum(z ** 2 + 2 * log_std + LOG_2PI, axis=-1)
 
 
 class Runner(NamedTuple):
@@ -83,6 +136,7 @@ class Runner(NamedTuple):
     ep_return: jax.Array
     ep_metric: jax.Array
     ep_len: jax.Array
+    obs_stats: Any = None  # (mean, var, count) of φ, used when observations are normalised
 
 
 class Trainer(NamedTuple):
@@ -127,14 +181,15 @@ def plan(budget: Budget):
 
 def make_trainer(task: Task, observe, reward, obs_dim: int, budget: Budget,
                  cfg: PPOConfig = PPOConfig()) -> Trainer:
-    if not task.discrete:
-        raise NotImplementedError("continuous-action PPO is not built yet (issue: MuJoCo tasks)")
+    continuous = not task.discrete
     E, T = budget.num_envs, budget.num_steps
     chunks, updates_per_chunk, cascade_chunks = plan(budget)
     total_updates = chunks * updates_per_chunk
     batch = E * T
     minibatch = batch // cfg.num_minibatches
-    n_act = task.num_actions
+    n_act = task.action_dim if continuous else task.num_actions
+    act = ACTIVATIONS[cfg.activation]
+    norm_on = continuous if cfg.normalize_obs is None else cfg.normalize_obs
     v_reset, v_step = jax.vmap(task.reset), jax.vmap(task.step)
     v_obs, v_rew = jax.vmap(observe), jax.vmap(reward)
     v_success = jax.vmap(task.success)
@@ -148,22 +203,53 @@ def make_trainer(task: Task, observe, reward, obs_dim: int, budget: Budget,
         obs, bad = _finite(v_obs(states))
         return obs, jnp.any(bad, axis=-1)
 
+    def forward(params, stats, obs):
+        """Policy output (logits or Gaussian mean) and value of raw observations."""
+        return policy_apply(params, normalize_obs(stats, obs) if norm_on else obs, act)
+
+    def sample(params, out, key):
+        """An action and its log-probability (continuous: unclipped Gaussian sample)."""
+        if continuous:
+            a = out + jnp.exp(params["log_std"]) * jax.random.normal(key, out.shape)
+            return a, gaussian_logp(out, params["log_std"], a)
+        a = jax.random.categorical(key, out)
+        return a, jnp.take_along_axis(jax.nn.log_softmax(out), a[:, None], -1)[:, 0]
+
+    def log_prob_entropy(params, out, action):
+        if continuous:
+            ent = jnp.sum(params["log_std"] + 0.5 * (LOG_2PI + 1.0))
+            return gaussian_logp(out, params["log_std"], action), ent
+        logp_all = jax.nn.log_softmax(out)
+        logp = jnp.take_along_axis(logp_all, action[:, None], -1)[:, 0]
+        return logp, -(jnp.exp(logp_all) * logp_all).sum(-1).mean()
+
+    def env_action(a):
+        return jnp.clip(a, -1.0, 1.0) if continuous else a
+
     def init_one(key):
         k_net, k_env, key = jax.random.split(key, 3)
-        params = init_policy(k_net, obs_dim, n_act, cfg.hidden)
+        params = init_policy(k_net, obs_dim, n_act, cfg.hidden, cfg.critic_hidden,
+                             cfg.init_log_std if continuous else None)
         env_state = v_reset(jax.random.split(k_env, E))
         obs, _ = observe_safe(env_state)
         zeros = jnp.zeros((E,), jnp.float32)
         return Runner(params, tx.init(params), env_state, obs, key, zeros,
-                      jnp.zeros((E, task.metric_size), jnp.float32), zeros)
+                      jnp.zeros((E, task.metric_size), jnp.float32), zeros,
+                      init_obs_stats(obs_dim))
 
     def env_step(runner: Runner, _):
         key, k_act, k_step, k_reset = jax.random.split(runner.key, 4)
-        logits, value = policy_apply(runner.params, runner.obs)
-        action = jax.random.categorical(k_act, logits)
-        logp = jnp.take_along_axis(jax.nn.log_softmax(logits), action[:, None], -1)[:, 0]
-        out = v_step(jax.random.split(k_step, E), runner.env_state, action)
-        r, r_bad = _finite(v_rew(runner.env_state, action, out.state))
+        out_pi, value = forward(runner.params, runner.obs_stats, runner.obs)
+        action, logp = sample(runner.params, out_pi, k_act)
+        applied = env_action(action)
+        out = v_step(jax.random.split(k_step, E), runner.env_state, applied)
+        r, r_bad = _finite(v_rew(runner.env_state, applied, out.state))
+        r_train = r
+        if continuous:  # a time-limit cut is not an end: bootstrap from the final state
+            final_obs, _ = observe_safe(out.state)
+            _, final_v = forward(runner.params, runner.obs_stats, final_obs)
+            cut = out.done & ~out.terminated
+            r_train = r + cfg.gamma * jax.lax.stop_gradient(final_v) * cut
         next_state = _tree_where(out.done, v_reset(jax.random.split(k_reset, E)), out.state)
         next_obs, obs_bad = observe_safe(next_state)
 
@@ -176,8 +262,9 @@ def make_trainer(task: Task, observe, reward, obs_dim: int, budget: Budget,
                            jnp.mean(obs_bad), jnp.mean(r_bad)])
         keep = 1.0 - done
         runner = Runner(runner.params, runner.opt_state, next_state, next_obs, key,
-                        ep_return * keep, ep_metric * keep[:, None], ep_len * keep)
-        return runner, (action, logp, value, r, done, stats)
+                        ep_return * keep, ep_metric * keep[:, None], ep_len * keep,
+                        runner.obs_stats)
+        return runner, (action, logp, value, r_train, done, stats)
 
     def rollout(runner: Runner):
         def body(carry, _):
@@ -197,22 +284,20 @@ def make_trainer(task: Task, observe, reward, obs_dim: int, budget: Budget,
                               (values, rewards, dones), reverse=True)
         return adv, adv + values
 
-    def loss_fn(params, obs, action, old_logp, old_value, adv, target):
-        logits, value = policy_apply(params, obs)
-        logp_all = jax.nn.log_softmax(logits)
-        logp = jnp.take_along_axis(logp_all, action[:, None], -1)[:, 0]
+    def loss_fn(params, stats, obs, action, old_logp, old_value, adv, target):
+        out_pi, value = forward(params, stats, obs)
+        logp, entropy = log_prob_entropy(params, out_pi, action)
         v_clip = old_value + jnp.clip(value - old_value, -cfg.clip_eps, cfg.clip_eps)
         v_loss = 0.5 * jnp.maximum((value - target) ** 2, (v_clip - target) ** 2).mean()
         ratio = jnp.exp(logp - old_logp)
         adv = (adv - adv.mean()) / (adv.std() + 1e-8)
         pg = -jnp.minimum(ratio * adv, jnp.clip(ratio, 1 - cfg.clip_eps, 1 + cfg.clip_eps) * adv)
-        entropy = -(jnp.exp(logp_all) * logp_all).sum(-1).mean()
         total = pg.mean() + cfg.vf_coef * v_loss - cfg.ent_coef * entropy
         return total, (v_loss, entropy)
 
     def update(runner: Runner, _):
         runner, (obs, action, logp, value, r, done, stats) = rollout(runner)
-        _, last_value = policy_apply(runner.params, runner.obs)
+        _, last_value = forward(runner.params, runner.obs_stats, runner.obs)
         adv, target = gae(value, r, done, last_value)
         data = jax.tree.map(lambda x: x.reshape((batch,) + x.shape[2:]),
                             (obs, action, logp, value, adv, target))
@@ -226,7 +311,8 @@ def make_trainer(task: Task, observe, reward, obs_dim: int, budget: Budget,
 
             def step(carry, mb):
                 params, opt_state = carry
-                (_, aux), grads = jax.value_and_grad(loss_fn, has_aux=True)(params, *mb)
+                (_, aux), grads = jax.value_and_grad(loss_fn, has_aux=True)(
+                    params, runner.obs_stats, *mb)
                 upd, opt_state = tx.update(grads, opt_state, params)
                 return (optax.apply_updates(params, upd), opt_state), aux
             (params, opt_state), aux = jax.lax.scan(step, (params, opt_state), mbs)
@@ -236,12 +322,16 @@ def make_trainer(task: Task, observe, reward, obs_dim: int, budget: Budget,
         (params, opt_state, _), (v_loss, entropy) = jax.lax.scan(
             epoch, (runner.params, runner.opt_state, k_epochs), None, cfg.update_epochs)
         runner = runner._replace(params=params, opt_state=opt_state, key=key)
+        if norm_on:  # after the epochs: the next rollout and its loss share statistics
+            runner = runner._replace(obs_stats=update_obs_stats(
+                runner.obs_stats, obs.reshape((batch, obs_dim))))
         s = stats.sum(0)
         return runner, jnp.concatenate([s[:3], stats[:, 3:].mean(0),
                                         jnp.stack([v_loss.mean(), entropy.mean()])])
 
-    def evaluate(params, key):
-        """Fresh episodes with the current policy; the task's success decides each."""
+    def evaluate(params, obs_stats, key):
+        """Fresh episodes with the current policy (continuous: its mean action); the
+        task's success decides each."""
         n = budget.eval_episodes
         k_reset, key = jax.random.split(key)
         state = v_reset(jax.random.split(k_reset, n))
@@ -252,8 +342,8 @@ def make_trainer(task: Task, observe, reward, obs_dim: int, budget: Budget,
         def body(carry, _):
             state, obs, key, metric, length, over, won, ep_len = carry
             key, k_act, k_step = jax.random.split(key, 3)
-            logits, _ = policy_apply(params, obs)
-            action = jax.random.categorical(k_act, logits)
+            out_pi, _ = forward(params, obs_stats, obs)
+            action = env_action(out_pi) if continuous else sample(params, out_pi, k_act)[0]
             out = v_step(jax.random.split(k_step, n), state, action)
             live = 1.0 - over
             metric = metric + out.metric * live[:, None]
@@ -273,7 +363,7 @@ def make_trainer(task: Task, observe, reward, obs_dim: int, budget: Budget,
         runner, m = jax.lax.scan(update, runner, None, updates_per_chunk)
         key, k_eval = jax.random.split(runner.key)
         runner = runner._replace(key=key)
-        success, length = evaluate(runner.params, k_eval)
+        success, length = evaluate(runner.params, runner.obs_stats, k_eval)
         episodes = m[:, 0].sum()
         metrics = {
             "eval_success": success,
