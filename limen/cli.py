@@ -162,7 +162,11 @@ def cmd_tasks(args) -> int:
     from limen.task import list_tasks, load_task
 
     for name in sorted(list_tasks()):
-        t = load_task(name)
+        try:
+            t = load_task(name)
+        except ImportError as e:  # an optional extra (e.g. mujoco) is not installed
+            print(f"{name:20s} unavailable: {e}")
+            continue
         b = t.budget
         print(f"{name:20s} {t.description.splitlines()[0]}\n{'':20s} budget: cascade "
               f"{b.cascade_steps:,} / full {b.full_steps:,} steps x {b.seeds} seeds, "
