@@ -300,7 +300,8 @@ class NativeGo1(mj.NativeSim):
         self.substeps(self.ix.default_pose + ACTION_SCALE * action, N_SUBSTEPS)
         read = _readings(self.data, self.ix, np)
         dist = float(np.linalg.norm(read["pos_xy"]))
-        self.info = {**{k: np.asarray(v, np.float64) for k, v in read.items()},
+        # np.array copies: sensordata slices are views that the next mj_step overwrites
+        self.info = {**{k: np.array(v, np.float64) for k, v in read.items()},
                      "push_force": np.asarray(force, np.float64), "last_act": action,
                      "step_count": np.int32(step_count), "push_count": np.float64(push_count),
                      "cum_pos_error": np.float64(self.info["cum_pos_error"] + dist)}
