@@ -11,7 +11,8 @@ and the reward (:class:`Trajectory`). Per step, on ``/limen/<task>/...`` (``-`` 
     reward         std_msgs/msg/Float32            R(s_t, a_t, s_t+1)
 
 Messages of one step are written in that order with the same timestamp
-(``start + t * dt``). Bytes are CDR encoded by ``rosbags`` (``rclpy``'s
+(``start + t * dt``). A trajectory of T actions has T+1 raw states (the states acted
+in, then the final one): the last stamp carries only the raw fields. Bytes are CDR encoded by ``rosbags`` (``rclpy``'s
 ``serialize_message`` adds trailing bytes that other readers reject), and the
 same bytes are what a node publishes live, so a bag and the live stream agree.
 A bag's custom metadata names the candidate, task, success, steps and dt.
@@ -30,7 +31,7 @@ JOINT_FIELDS = ("qpos", "qvel")
 
 @dataclass
 class Trajectory:
-    raw: dict  # field -> (T, ...) array
+    raw: dict  # field -> (T+1, ...) array: the states acted in, then the final state
     obs: np.ndarray  # (T, obs_dim) float32
     action: np.ndarray  # (T,) or (T, action_dim)
     reward: np.ndarray  # (T,)
@@ -111,6 +112,7 @@ class Encoder:
             layout=self._layout(label, a.shape), data=a.astype(np.int32).reshape(-1))
 
     def step(self, traj: Trajectory, i: int, stamp_ns: int) -> list[tuple[str, str, bytes]]:
+        """Step ``i``'s messages; past the last action (the final state) only raw fields."""
         t, out = self.t, []
         if "qpos" in traj.raw:
             qpos = np.asarray(traj.raw["qpos"][i], np.float64).reshape(-1)
@@ -127,6 +129,8 @@ class Encoder:
                 continue
             msgtype, msg = self.array(name, traj.raw[name][i])
             out.append((raw_field_topic(self.task, name), msgtype, msg))
+        if i >= traj.steps:
+            return [(tp, mt, bytes(self.ts.serialize_cdr(m, mt))) for tp, mt, m in out]
         obs = np.asarray(traj.obs[i], np.float32)
         out.append((topic(self.task, "obs"), "std_msgs/msg/Float32MultiArray",
                     t["F32A"](layout=self._layout("obs", obs.shape), data=obs)))
@@ -161,7 +165,8 @@ def write_bag(path, traj: Trajectory, task: str, dt: float = 0.05, start_ns: int
         for k, v in meta.items():
             w.set_custom_data(f"limen.{k}", v)
         conns = {}
-        for i in range(traj.steps):
+        rows = len(next(iter(traj.raw.values()))) if traj.raw else traj.steps
+        for i in range(max(rows, traj.steps)):
             stamp = start_ns + int(round(i * dt * 1e9))
             for tp, mt, data in enc.step(traj, i, stamp):
                 if tp not in conns:

@@ -96,13 +96,15 @@ def score(bag, interface_path, task_name: str | None = None) -> dict:
     _, _, obs_j, rew_j = load_interface(interface_path, task)
     names = list(task_raw_fields(task))
     raw = {k: traj.raw[k] for k in names}
-    obs = np.asarray(jax.vmap(obs_j)(raw), np.float32)
     act = traj.action
     T = traj.steps
-    if T > 1:
-        cur = {k: v[:-1] for k, v in raw.items()}
-        nxt = {k: v[1:] for k, v in raw.items()}
-        rew = np.asarray(jax.vmap(rew_j)(cur, act[:-1], nxt), np.float32)
+    # T+1 raw rows: every reward can be recomputed; T rows (older bags): all but the last.
+    n = T if len(next(iter(raw.values()))) > T else max(T - 1, 0)
+    obs = np.asarray(jax.vmap(obs_j)({k: v[:T] for k, v in raw.items()}), np.float32)
+    if n:
+        cur = {k: v[:n] for k, v in raw.items()}
+        nxt = {k: v[1:n + 1] for k, v in raw.items()}
+        rew = np.asarray(jax.vmap(rew_j)(cur, act[:n], nxt), np.float32)
     else:
         rew = np.zeros(0, np.float32)
     success = bool(_hook(task, "success_from_raw")({**raw, "action": act}))
@@ -110,7 +112,7 @@ def score(bag, interface_path, task_name: str | None = None) -> dict:
     out = {"bag": str(bag), "task": task.name, "candidate": traj.meta.get("candidate"),
            "steps": T, "obs_dim": int(obs.shape[1]),
            "obs_max_abs_diff": float(np.max(np.abs(obs - traj.obs))) if T else 0.0,
-           "reward_max_abs_diff": float(np.max(np.abs(rew - traj.reward[:-1]))) if T > 1 else 0.0,
+           "reward_max_abs_diff": float(np.max(np.abs(rew - traj.reward[:n]))) if n else 0.0,
            "success": success, "recorded_success": recorded,
            "return": float(rew.sum())}
     out["match"] = (success == recorded and out["obs_max_abs_diff"] < 1e-5

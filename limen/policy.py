@@ -65,9 +65,11 @@ class Policy:
     config: dict = field(default_factory=dict)
     interface_source: str | None = None
 
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        """The deterministic action for one observation (or a batch): the Gaussian's
-        mean clipped to [-1, 1], or the most likely discrete action."""
+    def act(self, obs: np.ndarray, rng: np.random.Generator | None = None) -> np.ndarray:
+        """The action for one observation (or a batch): the Gaussian's mean clipped to
+        [-1, 1]; for a discrete policy the most likely action, or with ``rng`` one drawn
+        from its softmax, as training and evaluation act (an argmax gridworld policy can
+        walk in circles where the sampled one succeeds)."""
         x = np.asarray(obs, np.float32)
         if x.shape[-1] != self.obs_dim:
             raise ValueError(f"observation has {x.shape[-1]} values, the policy takes {self.obs_dim}")
@@ -79,7 +81,11 @@ class Policy:
         w, b = self.layers[-1]
         out = x @ w + b
         if self.discrete:
-            return np.argmax(out, axis=-1)
+            if rng is None:
+                return np.argmax(out, axis=-1)
+            z = out - out.max(axis=-1, keepdims=True)
+            p = np.exp(z) / np.exp(z).sum(axis=-1, keepdims=True)
+            return (p.cumsum(axis=-1) > rng.random(p.shape[:-1] + (1,))).argmax(axis=-1)
         return np.clip(out, -1.0, 1.0).astype(np.float32)
 
 

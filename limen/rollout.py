@@ -1,11 +1,12 @@
-"""Run a trained policy with its φ in plain MuJoCo, recording every step.
+"""Run a trained policy with its φ, recording every step, as a robot would.
 
-The physics is the task's native simulator (``task.native()``: ``mujoco.mj_step``,
-float64); φ and R are the interface programs, jitted once and called on the state
-rebuilt from each step's raw record (``task.state_from_raw``), exactly as a
-robot-side node would. The episode's randomness (push plan, target trajectory) comes
-from the JAX task's ``reset`` for the same seed, so the native episode is the one
-MJX would simulate.
+For MuJoCo tasks the physics is the task's native simulator (``task.native()``:
+``mujoco.mj_step``, float64); for JAX-only tasks (the gridworlds) it is the task's
+own ``step``, jitted, one call per step. Either way φ and R are the interface
+programs, jitted once and called on the state rebuilt from each step's raw record
+(``task.state_from_raw``), and the policy is the NumPy one of :mod:`limen.policy`.
+The episode's randomness (push plan, target trajectory, grid layout) comes from the
+JAX task's ``reset`` for the same seed.
 """
 
 from __future__ import annotations
@@ -43,30 +44,62 @@ def interface_functions(task, interface: Interface):
     return observe, reward
 
 
+class JaxSim:
+    """The native-simulator protocol (``reset(state)``, ``step(action)``) over a task's
+    pure-JAX ``step``, for tasks without a plain-MuJoCo simulator."""
+
+    def __init__(self, task):
+        import jax
+
+        if task.raw_from_state is None or task.state_from_raw is None:
+            raise ValueError(f"task {task.name} has no raw-state hooks: it cannot be rolled out")
+        self.task = task
+        self._step = jax.jit(lambda s, a: task.step(None, s, a))
+        self.state = None
+
+    def reset(self, state) -> dict:
+        self.state = state
+        return self.task.raw_from_state(state)
+
+    def step(self, action) -> tuple[dict, bool]:
+        out = self._step(self.state, action)
+        self.state = out.state
+        return self.task.raw_from_state(out.state), bool(out.done)
+
+
 def rollout(task, interface: Interface, policy, steps: int | None = None,
-            seed: int = 0) -> Trajectory:
-    """One episode of ``policy`` (anything with ``act(obs) -> action``) on ``task``."""
+            seed: int = 0, sample: bool | None = None) -> Trajectory:
+    """One episode of ``policy`` (anything with ``act(obs[, rng]) -> action``) on ``task``.
+    ``sample`` draws discrete actions from the policy (default: for discrete tasks, as
+    their success is measured); continuous actions are always the mean."""
     import jax
 
-    if task.native is None:
-        raise ValueError(f"task {task.name} has no native simulator")
     observe, reward = interface_functions(task, interface)
-    sim = task.native()
+    sim = task.native() if task.native is not None else JaxSim(task)
     raw = sim.reset(jax.jit(task.reset)(jax.random.key(seed)))
+    rng = np.random.default_rng(seed) if (task.discrete if sample is None else sample) else None
     records, obs, actions, rewards = [raw], [], [], []
     for _ in range(steps or task.max_steps):
         state = task.state_from_raw(raw)
         o = np.asarray(observe(state), np.float32)
-        a = np.asarray(policy.act(o), np.float32)
+        if task.discrete:
+            a = np.asarray(policy.act(o, rng) if rng is not None else policy.act(o),
+                           np.int32).reshape(())
+        else:
+            a = np.clip(np.asarray(policy.act(o), np.float32), -1.0, 1.0)
         nxt, done = sim.step(a)
         rewards.append(float(reward(state, a, task.state_from_raw(nxt))))
         obs.append(o)
-        actions.append(np.clip(a, -1.0, 1.0))
+        actions.append(a)
         records.append(nxt)
         raw = nxt
         if done:
             break
     stacked = {k: np.stack([np.asarray(r[k]) for r in records]) for k in records[0]}
-    metric = task.score_raw(stacked)
-    return Trajectory(stacked, np.stack(obs), np.stack(actions), np.asarray(rewards, np.float32),
+    action = np.stack(actions)
+    if task.score_raw is not None:
+        metric = task.score_raw(stacked)
+    else:
+        metric = {"success": bool(task.success_from_raw({**stacked, "action": action}))}
+    return Trajectory(stacked, np.stack(obs), action, np.asarray(rewards, np.float32),
                       bool(metric["success"]), metric)

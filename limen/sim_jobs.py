@@ -22,40 +22,65 @@ def evaluate(payload: dict, worker: Worker) -> dict:
             "failure": out.kind, "timings": {"total_s": out.seconds}}
 
 
-def rollout(payload: dict, worker: Worker, out_dir: str | None = None, on_step=None) -> dict:
-    """Train the candidate's policy, roll out one episode, write it as a bag under
-    ``<run_dir>/bags/<candidate>-<n>`` (and the actor under ``policies/``)."""
-    from limen.bags import Trajectory, write_bag
+def rollout_job(task: str, observation: str, reward: str, budget: dict, ppo: dict, seed: int,
+                policy_dir: str, progress=None) -> dict:
+    """What the sandboxed worker runs for a rollout: train one seed (unless ``policy_dir``
+    already holds the candidate's policy), then one episode with :func:`limen.rollout.rollout`
+    (plain MuJoCo for the MuJoCo tasks, the jitted JAX step for gridworlds)."""
+    import numpy as np
+
+    from limen.evolve import evaluate_job
+    from limen.policy import load_policy
+    from limen.program import Interface
+    from limen.rollout import rollout
     from limen.task import load_task
 
-    task = load_task(payload["task"])
-    if not hasattr(task, "raw_from_state"):  # MuJoCo: the native rollout (limen.rollout)
-        raise NotImplementedError(
-            f"task {task.name}: rollouts of non-JAX tasks need limen.rollout and a saved "
-            "policy (limen.policy); not wired in this node yet")
-    out = worker.run("limen.grid_rollout:rollout_job", {k: payload[k] for k in EVALUATE_KEYS},
+    say = progress or (lambda **kw: None)
+    if not (Path(policy_dir) / "policy.json").is_file():
+        say(stage="train")
+        result = evaluate_job(task, observation, reward, {**budget, "seeds": 1}, ppo, seed,
+                              policy_dir=policy_dir)
+        if not result.get("policy"):
+            raise RuntimeError(f"training for the rollout failed at {result.get('stage')}: "
+                               f"{result.get('error')}")
+    say(stage="rollout")
+    t = load_task(task)
+    traj = rollout(t, Interface(observation, reward), load_policy(policy_dir), seed=seed)
+    return {"raw": {k: np.asarray(v) for k, v in traj.raw.items()}, "obs": traj.obs,
+            "action": traj.action, "reward": traj.reward, "success": traj.success,
+            "metric": {k: (v.item() if hasattr(v, "item") else v) for k, v in traj.metric.items()}}
+
+
+def rollout(payload: dict, worker: Worker, out_dir: str | None = None, on_step=None) -> dict:
+    """Roll out the candidate's trained policy (training it first if the run did not keep
+    it), write the episode as a bag under ``<run_dir>/bags/<candidate>-<n>``, and hand it to
+    ``on_step`` to publish. The policy stays in ``<run_dir>/policies/<candidate>/``."""
+    from limen.bags import Trajectory, write_bag
+
+    root = Path(out_dir or payload["run_dir"])
+    cid = payload["id"]
+    policy_dir = root / "policies" / cid
+    args = {k: payload[k] for k in EVALUATE_KEYS}
+    out = worker.run("limen.sim_jobs:rollout_job", {**args, "policy_dir": str(policy_dir)},
                      limits=Limits(payload.get("seconds", 900.0), payload.get("memory_mb", 8192)))
     if not out.ok:
         return {"ok": False, "error": out.error, "failure": out.kind}
     v = out.value
-    root = Path(out_dir or payload["run_dir"])
-    cid = payload["id"]
     n = 0
     while (root / "bags" / f"{cid}-{n}").exists():
         n += 1
     bag = root / "bags" / f"{cid}-{n}"
-    from limen.grid_rollout import save_actor
-
-    policy = save_actor(root / "policies" / f"{cid}.npz", v["actor"])
     traj = Trajectory(v["raw"], v["obs"], v["action"], v["reward"], v["success"],
                       {"candidate": cid, "fitness": payload.get("fitness", ""),
                        "interface": f"code/{cid}.py"})
-    write_bag(bag, traj, task.name, dt=payload.get("dt", 0.05),
-              start_ns=time.time_ns())
+    from limen.task import load_task
+
+    dt = load_task(payload["task"]).constants.get("CTRL_DT", payload.get("dt", 0.05))
+    write_bag(bag, traj, payload["task"], dt=dt, start_ns=time.time_ns())
     if on_step is not None:
-        on_step(traj, task.name)
+        on_step(traj, payload["task"])
     return {"ok": True, "candidate": cid, "success": traj.success, "steps": traj.steps,
-            "bag": str(bag), "policy": str(policy)}
+            "bag": str(bag), "policy": str(policy_dir), "metric": v.get("metric", {})}
 
 
 def describe(result: dict) -> str:

@@ -132,16 +132,18 @@ def flatten_raw(state: State, nested: dict[str, tuple[str, ...]] | None = None) 
 
 
 def state_from_raw(raw: dict, nested: dict[str, tuple[str, ...]] | None = None) -> State:
-    """The inverse of :func:`flatten_raw`, for one step (``sim`` is None)."""
-    data = Data(*(np.asarray(raw[k]) for k in Data._fields))
+    """The inverse of :func:`flatten_raw`, for one step (``sim`` is None). Arrays pass
+    through as they are, NumPy or JAX, so it also works under ``jax.jit``/``vmap``."""
+    arr = lambda v: v if hasattr(v, "shape") else np.asarray(v)  # noqa: E731
+    data = Data(*(arr(raw[k]) for k in Data._fields))
     info = {}
     for k, v in raw.items():
         if k in Data._fields:
             continue
         if nested and k in nested:
-            info[k] = {n: np.asarray(v)[..., i] for i, n in enumerate(nested[k])}
+            info[k] = {n: arr(v)[..., i] for i, n in enumerate(nested[k])}
         else:
-            info[k] = np.asarray(v)
+            info[k] = arr(v)
     return State(data, info, None)
 
 

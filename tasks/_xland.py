@@ -230,10 +230,12 @@ def _add_raw_hooks(task: Task, height: int, width: int) -> None:
         return jax.vmap(one)(grid, position, direction, pocket, step_num, action)
 
     def success_from_raw(raw: dict) -> bool:
-        """raw: (T, ...) arrays of the fields above plus ``action`` (T,), the action taken
-        at each step. Success: the goal is met by some step's action."""
-        fields = [jnp.asarray(raw[k]) for k in ("grid", "position", "direction", "pocket",
-                                                  "step_num")]
+        """raw: (T+1, ...) arrays of the fields above (the states acted in, then the
+        final one; T rows also work) plus ``action`` (T,), the action taken in each.
+        Success: the goal is met by some step's action."""
+        n = len(raw["action"])
+        fields = [jnp.asarray(raw[k])[:n] for k in ("grid", "position", "direction", "pocket",
+                                                      "step_num")]
         return bool(jnp.any(_met(*fields, jnp.asarray(raw["action"]).astype(jnp.int32))))
 
     task.raw_fields = raw_fields(height, width)

@@ -1,11 +1,15 @@
 import os
 import sys
+import tempfile
 
 import pytest
 
 # Tests run on the CPU with small budgets; keep XLA from grabbing every core's worth of threads.
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 sys.path.insert(0, os.path.dirname(__file__))  # sandbox job helpers for the worker processes
+# Many tests train the same default interfaces: XLA's persistent cache (inherited by the
+# sandboxed workers and node processes) compiles each graph once per session.
+os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", tempfile.mkdtemp(prefix="limen-xla-"))
 
 
 @pytest.fixture(scope="session")

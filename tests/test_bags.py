@@ -7,21 +7,31 @@ import pytest
 
 pytest.importorskip("rosbags", reason="rosbags not installed (pip install '.[ros]')")
 
-SAMPLE = Path(__file__).resolve().parent.parent / "bags" / "gridworld-easy-c0000"
+SAMPLES = Path(__file__).resolve().parent.parent / "bags"
 
 
-def test_sample_bag_decodes_and_rescores():
+@pytest.mark.parametrize("name", ["gridworld-easy-c0000", "go1-push-c0000"])
+def test_sample_bag_decodes_and_rescores(name):
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import Stores, get_typestore
 
+    from limen.bags import bag_meta
     from limen.phi import score
 
+    sample = SAMPLES / name
+    if name.startswith("go1"):
+        pytest.importorskip("mujoco", reason="MuJoCo extra not installed (pip install '.[mujoco]')")
     ts = get_typestore(Stores.ROS2_JAZZY)
-    with Reader(SAMPLE / "bag") as r:
+    steps = int(bag_meta(sample / "bag")["steps"])
+    with Reader(sample / "bag") as r:
+        counts = {c.topic: c.msgcount for c in r.connections}
         n = sum(1 for c, _, d in r.messages() if ts.deserialize_cdr(d, c.msgtype) is not None)
-        assert n == r.message_count == 80 * 8
-    out = score(SAMPLE / "bag", SAMPLE / "interface.py")
-    assert out["match"] and out["candidate"] == "c0000" and out["steps"] == 80
+        assert n == r.message_count == sum(counts.values())
+    for topic, count in counts.items():  # T actions, T+1 raw states
+        assert count == (steps if topic.rsplit("/", 1)[-1] in ("obs", "action", "reward")
+                         else steps + 1), topic
+    out = score(sample / "bag", sample / "interface.py")
+    assert out["match"] and out["candidate"] == "c0000" and out["steps"] == steps
 
 
 def test_joint_states_and_float_fields_round_trip(tmp_path):

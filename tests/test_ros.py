@@ -80,7 +80,10 @@ def test_bag_is_read_back_by_rosbags_with_types_and_counts(run):
     assert types[f"{TOPIC}/obs"] == "std_msgs/msg/Float32MultiArray"
     assert types[f"{TOPIC}/raw/grid"] == "std_msgs/msg/Int32MultiArray"
     assert types[f"{TOPIC}/reward"] == "std_msgs/msg/Float32"
-    assert set(counts.values()) == {rollout["steps"]} and len(counts) == 8
+    steps = rollout["steps"]  # actions; the raw state has one more row, the final state
+    assert {t: n for t, n in counts.items() if t.split("/")[-1] in ("obs", "action", "reward")} \
+        == {f"{TOPIC}/{k}": steps for k in ("obs", "action", "reward")}
+    assert {n for t, n in counts.items() if "/raw/" in t} == {steps + 1} and len(counts) == 8
     meta = (run["dir"] / "bags").glob("*/metadata.yaml")
     text = next(meta).read_text()
     assert "limen.candidate: " + rollout["candidate"] in text and "mcap" in text

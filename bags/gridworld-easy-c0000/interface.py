@@ -1,7 +1,4 @@
-# Interface discovered by LIMEN for task gridworld-easy
-# candidate c0000 (iteration 0), success 0.000 (per seed: 0.000)
-# observation dimension 98, reward AST nodes 85
-# Score it again: limen eval --task gridworld-easy --interface THIS_FILE
+# interface the policy was trained with (task gridworld-easy)
 
 import jax.numpy as jnp
 

@@ -62,10 +62,7 @@ class Phi(Node):
 
     @staticmethod
     def _load_policy(path):
-        if path.endswith(".npz"):  # gridworld actor from limen_ros sim
-            from limen.grid_rollout import load_actor
-            return load_actor(path)
-        from limen.policy import load_policy  # MuJoCo tasks (limen.policy)
+        from limen.policy import load_policy  # a run's policies/<id>/ (NumPy only)
         return load_policy(path)
 
     def _on_joints(self, msg):
