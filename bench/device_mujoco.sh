@@ -12,6 +12,6 @@ export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_PREALLOCAT
   LIMEN_MENAGERIE=/tmp/mj/assets/menagerie LIMEN_PLAYGROUND=/tmp/mj/assets/playground
 nvidia-smi -L
 python3 bench/bench_mujoco.py --task "$task" --json "$out/$task.json" \
-  --policy-dir "/tmp/policy-$task" "$@" 2>&1 | grep -v Warn | tee "$out/$task.log"
+  --policy-dir "/tmp/policy-$task" "$@" 2>&1 | grep --line-buffered -v Warn | tee "$out/$task.log"
 # one file per policy: the device returns few files
 [ -d "/tmp/policy-$task" ] && tar czf "$out/policy-$task.tgz" -C /tmp "policy-$task"

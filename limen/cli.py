@@ -63,7 +63,8 @@ def cmd_evolve(args) -> int:
                             max_cost=args.max_cost,
                             max_mutator_failures=args.max_mutator_failures,
                             llm=_llm_settings(args), prompts=args.prompts,
-                            prices=args.prices, replay=args.replay)
+                            prices=args.prices, replay=args.replay, workers=args.workers,
+                            devices=[d for d in (args.devices or "").split(",") if d])
     try:
         evo = Evolution(settings, store)
     except ValueError as e:  # a bad setting, a missing key: before anything runs
@@ -277,6 +278,10 @@ def main(argv=None) -> int:
     e.add_argument("--seed", type=int, default=0)
     e.add_argument("--seconds", type=float, default=900.0, help="time limit per candidate")
     e.add_argument("--memory-mb", type=int, default=8192, help="memory limit per candidate")
+    e.add_argument("--workers", type=int, default=1,
+                   help="candidates evaluated at once, each in its own sandboxed worker")
+    e.add_argument("--devices", default=None, metavar="0,1,...",
+                   help="GPU ids: one worker pinned to each (CUDA_VISIBLE_DEVICES)")
     e.add_argument("--evolve", default="joint", choices=("joint", "reward", "obs"),
                    help="which program evolves; the other stays the task's default")
     e.add_argument("--iid", type=int, default=None, metavar="N",

@@ -44,6 +44,8 @@ class Settings:
     prompts: str | None = None  # directory overriding limen/prompts/*.md
     prices: str | None = None  # price table overriding limen/mutators/prices.toml
     replay: str | None = None  # run directory whose replies the replay mutator uses
+    workers: int = 1  # candidates evaluated at once (CPU workers)
+    devices: list = field(default_factory=list)  # GPU ids: one worker pinned to each
     save_policies: bool = False  # keep each trained candidate's best policy in policies/<id>/
 
 
@@ -135,7 +137,7 @@ class Evolution:
 
     # ---- one candidate
 
-    def _evaluate(self, record: dict) -> dict:
+    def _evaluate(self, record: dict, worker: Worker | None = None) -> dict:
         interface = Interface(record["observation"], record["reward"])
         try:
             check_static(interface)
@@ -143,7 +145,7 @@ class Evolution:
             return {"ok": False, "stage": e.stage, "error": e.message, "failure": "rejected"}
         self.store.write_code(record["id"], combine(interface, f"candidate {record['id']}"))
         self.emit("stage", id=record["id"], stage="queued")
-        out = self.worker.run(
+        out = (worker or self.worker).run(
             "limen.evolve:evaluate_job",
             {"task": self.s.task, "observation": record["observation"],
              "reward": record["reward"], "budget": self.s.budget, "ppo": self.s.ppo,
@@ -260,6 +262,9 @@ class Evolution:
         return self._finish(record, result)
 
     def run(self) -> dict | None:
+        if self.s.devices or self.s.workers > 1:
+            from limen.parallel import run_parallel
+            return run_parallel(self)
         self.restore()
         done = {r["iteration"] for r in self.records}
         self.emit("resume", done=len(done), total=self.s.iterations + 1,

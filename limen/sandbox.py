@@ -35,10 +35,11 @@ class Outcome:
     seconds: float = 0.0
 
 
-def _child_main(conn, log_path: str) -> None:
+def _child_main(conn, log_path: str, env: dict | None = None) -> None:
     import faulthandler
     import resource
 
+    os.environ.update(env or {})  # before any job imports JAX: e.g. CUDA_VISIBLE_DEVICES
     log = open(log_path, "a", buffering=1)
     os.dup2(log.fileno(), 1)
     os.dup2(log.fileno(), 2)
@@ -84,8 +85,10 @@ def _tail(path: str, n: int = 3000) -> str:
 class Worker:
     """One sandboxed child process that runs jobs given as ``"module:function"``."""
 
-    def __init__(self, limits: Limits = Limits(), max_jobs: int = 25, poll_s: float = 0.05):
+    def __init__(self, limits: Limits = Limits(), max_jobs: int = 25, poll_s: float = 0.05,
+                 env: dict | None = None):
         self.limits = limits
+        self.env = dict(env or {})  # extra environment of the child (its GPU, threads)
         self.max_jobs = max_jobs
         self.poll_s = poll_s
         self._proc = None
@@ -98,7 +101,8 @@ class Worker:
         parent, child = ctx.Pipe()
         fd, self._log = tempfile.mkstemp(prefix="limen-worker-", suffix=".log")
         os.close(fd)
-        self._proc = ctx.Process(target=_child_main, args=(child, self._log), daemon=True)
+        self._proc = ctx.Process(target=_child_main, args=(child, self._log, self.env),
+                                 daemon=True)
         self._proc.start()
         child.close()
         self._conn = parent

@@ -28,3 +28,7 @@ def segfault(progress=None):
 
 def boom(progress=None):
     raise RuntimeError("boom from the job")
+
+
+def environment(name, progress=None):
+    return os.environ.get(name)

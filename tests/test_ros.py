@@ -120,8 +120,8 @@ class Bus:
         self.got[topic] = []
         self.node.create_subscription(cls, topic, self.got[topic].append, self.qos)
 
-    def publisher(self, topic, cls):
-        return self.node.create_publisher(cls, topic, self.qos)
+    def publisher(self, topic, cls, qos=None):
+        return self.node.create_publisher(cls, topic, qos or self.qos)
 
     def spin_until(self, cond, timeout):
         deadline = time.monotonic() + timeout
@@ -199,3 +199,32 @@ def test_phi_counts_and_drops_malformed_input_and_keeps_running(run, bus_nodes):
     assert counts["bad_length"] == 250 and counts["stale"] >= 1 and counts["frames"] == 1
     np.testing.assert_allclose(got[0].data, read_bag(bag).obs[0], atol=1e-6)
     assert "dropped input" in nodes.log("phi") and phi.poll() is None
+
+
+def test_evolve_and_sim_count_and_drop_malformed_protocol_messages(ros_env, bus_nodes, tmp_path):
+    from std_msgs.msg import String
+
+    bus, nodes = bus_nodes
+    sim = nodes.start("sim", "sim", name="simX", task="gridworld-medium")  # claims nothing here
+    evolve = nodes.start("evolve", "evolve", out=str(tmp_path / "run"), task=TASK,
+                         iterations=0, rollout=False, **BUDGET)
+    nodes.wait_log("sim", "ready", 120)
+    nodes.wait_log("evolve", "run ", 120)
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    latched = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)  # as the protocol's
+    pubs = {t: bus.publisher(t, String, latched if t != "/limen/claims" else None)
+            for t in ("/limen/candidates", "/limen/claims", "/limen/results")}
+    time.sleep(1.5)  # discovery
+    garbage = ["not json", "[1, 2]", '{"type": "offer", "job": "x"}',  # an offer, no payload
+               '{"type": "grant", "job": "x", "payload": 3}', '{"type": "result"}',
+               '{"type": "claim", "job": 7}']
+    for _ in range(3):
+        for topic, pub in pubs.items():
+            for g in garbage:
+                pub.publish(String(data=g))
+        bus.spin_until(lambda: False, 0.2)
+    nodes.wait_log("sim", "dropped a malformed message", 30)
+    nodes.wait_log("evolve", "dropped a malformed protocol message", 30)
+    assert sim.poll() is None and evolve.poll() is None  # both still up

@@ -32,7 +32,10 @@ class Evolve(Node):
             ("task", "gridworld-easy"), ("iterations", 10), ("mutator", "offline"), ("seed", 0),
             ("out", ""), ("resume", False), ("parallel", 2), ("timeout_s", 10.0),
             ("reoffer_s", 2.0), ("seconds", 900.0), ("memory_mb", 8192), ("rollout", True),
-            ("ppo", "{}"), ("cascade_threshold", -1.0), *[(k, -1) for k in BUDGET_INT]]}
+            ("ppo", "{}"), ("cascade_threshold", -1.0), *[(k, -1) for k in BUDGET_INT],
+            # LLM mutation, as the CLI's flags (the key comes from the environment)
+            ("evolve", "joint"), ("iid", 0), ("max_cost", -1.0), ("model", ""),
+            ("base_url", ""), ("save_policies", False)]}
         if not p["out"]:
             raise SystemExit("evolve: set the run directory: --ros-args -p out:=runs/NAME")
         budget = {k: p[k] for k in (*BUDGET_INT, "cascade_threshold") if p[k] >= 0}
@@ -45,10 +48,18 @@ class Evolve(Node):
             settings = Settings(**saved)
             settings.iterations = p["iterations"]
         else:
-            settings = Settings(task=p["task"], mutator=p["mutator"], iterations=p["iterations"],
-                                seed=p["seed"], budget=budget, ppo=json.loads(p["ppo"]),
-                                seconds=p["seconds"], memory_mb=p["memory_mb"])
-        evo = Evolution(settings, store, on_event=self._event)
+            llm = {k: p[k] for k in ("model", "base_url") if p[k]}
+            settings = Settings(task=p["task"], mutator=p["mutator"],
+                                iterations=p["iid"] or p["iterations"], seed=p["seed"],
+                                budget=budget, ppo=json.loads(p["ppo"]), seconds=p["seconds"],
+                                memory_mb=p["memory_mb"], evolve=p["evolve"],
+                                iid=p["iid"] > 0, llm=llm,
+                                max_cost=p["max_cost"] if p["max_cost"] >= 0 else None,
+                                save_policies=p["save_policies"])
+        try:
+            evo = Evolution(settings, store, on_event=self._event)
+        except ValueError as e:  # a bad setting or a missing API key: say so, start nothing
+            raise SystemExit(f"evolve: {e}") from None
         self.driver = DistributedEvolution(
             evo, Dispatcher(p["timeout_s"], p["reoffer_s"]), p["parallel"], p["rollout"])
         self.driver.start()
@@ -58,10 +69,13 @@ class Evolve(Node):
         self.create_subscription(String, RESULTS, self._on_result, PROTOCOL_QOS)
         self.create_timer(0.2, self._tick)
         self.done = False
+        self.malformed = 0  # protocol messages that were not ours: counted, dropped
         self.get_logger().info(f"run {p['out']}: task {settings.task}, "
                                f"{len(evo.records)} of {settings.iterations + 1} done")
 
     def _event(self, kind, **data):
+        if kind == "stop":
+            self.get_logger().warning(data["reason"])
         if kind == "done":
             r = data["record"]
             self.get_logger().info(f"{r['id']}: ok={r.get('ok')} fitness={r.get('fitness')} "
@@ -83,6 +97,7 @@ class Evolve(Node):
     def _on_claim(self, msg):
         m = from_msg(msg)
         if m is None or "job" not in m or "node" not in m:
+            self._drop(msg)
             return
         if m["type"] == "claim":
             reply = self.driver.dispatcher.claim(m)
@@ -94,6 +109,7 @@ class Evolve(Node):
     def _on_result(self, msg):
         m = from_msg(msg)
         if m is None or m["type"] != "result" or "job" not in m:
+            self._drop(msg)
             return
         if self.driver.on_result(m):
             self._send([{"type": "done", "job": m["job"]}])
@@ -102,8 +118,14 @@ class Evolve(Node):
                     f.write(json.dumps(self.driver.rollout_result) + "\n")
             self._publish_status()
 
+    def _drop(self, msg):
+        self.malformed += 1
+        self.get_logger().warning(f"dropped a malformed protocol message ({self.malformed} so "
+                                  f"far): {msg.data[:80]!r}", throttle_duration_sec=5.0)
+
     def _publish_status(self):
-        self.status_pub.publish(to_msg({"type": "status", **self.driver.status()}))
+        self.status_pub.publish(to_msg({"type": "status", **self.driver.status(),
+                                        "malformed": self.malformed}))
 
 
 def main(args=None):

@@ -42,6 +42,7 @@ class Sim(Node):
         self.outbox: queue.Queue = queue.Queue()
         self.stream_pubs: dict = {}
         self.claimed_at = 0.0
+        self.malformed = 0
         self.create_timer(p["heartbeat_s"], self._heartbeat)
         self.create_timer(0.1, self._drain)
         self.get_logger().info(f"{p['name']} ready (task {p['task'] or 'any'})")
@@ -53,6 +54,19 @@ class Sim(Node):
 
     def _on_candidates(self, msg):
         m = from_msg(msg)
+        try:
+            self._handle(m)
+        except (KeyError, TypeError, AttributeError, ValueError) as e:
+            m = None
+            why = f"{type(e).__name__}: {e}"
+        else:
+            why = "not a protocol message"
+        if m is None or "job" not in m:  # counted and dropped; the node stays up
+            self.malformed += 1
+            self.get_logger().warning(f"dropped a malformed message ({self.malformed} so far; "
+                                      f"{why}): {msg.data[:80]!r}", throttle_duration_sec=5.0)
+
+    def _handle(self, m):
         if m is None or "job" not in m:
             return
         kind = m["type"]

@@ -1,0 +1,71 @@
+"""Evaluate several candidates at once on one machine: one sandboxed worker per GPU
+(pinned with ``CUDA_VISIBLE_DEVICES``), or several CPU workers.
+
+The loop is the one several ROS ``sim`` nodes give (asynchronous MAP-Elites): whenever a
+worker is free, a candidate is proposed from the archive as it stands and sent to it;
+results are stored and inserted in the order they finish, by the same
+:class:`limen.evolve.Evolution` as ``limen evolve``, so run directory, resume and stop
+rules are unchanged. Only the worker threads wait on training; proposing, storing and
+inserting stay on the calling thread. Parallel runs are not replayable candidate for
+candidate: which parents exist when a candidate is proposed depends on timing.
+"""
+
+from __future__ import annotations
+
+import time
+from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+
+from limen.sandbox import Limits, Worker
+
+
+def worker_envs(devices: list[str] | None, workers: int) -> list[dict]:
+    """One environment per worker: a GPU each for ``devices``, else ``workers`` CPU ones."""
+    if devices:
+        return [{"CUDA_VISIBLE_DEVICES": str(d)} for d in devices]
+    return [{} for _ in range(max(1, workers))]
+
+
+def run_parallel(evo) -> dict | None:
+    s = evo.s
+    envs = worker_envs(s.devices, s.workers)
+    workers = [Worker(Limits(s.seconds, s.memory_mb), env=env) for env in envs]
+    evo.restore()
+    done = {r["iteration"] for r in evo.records}
+    todo = [i for i in range(s.iterations + 1) if i not in done]
+    evo.emit("resume", done=len(done), total=s.iterations + 1, torn=evo.store.torn_lines,
+             stats=evo.archive.stats(), best=evo.best(), cost=evo.cost())
+    free = list(workers)
+    running = {}  # future -> (record, worker, t0)
+    try:
+        with ThreadPoolExecutor(len(workers)) as pool:
+            while todo or running:
+                while todo and free:
+                    if evo.should_stop():
+                        evo.emit("stop", reason=evo.stopped, cost=evo.cost())
+                        todo = []
+                        break
+                    iteration = todo.pop(0)
+                    t0 = time.time()
+                    record, failed = evo.propose(iteration)
+                    if failed is not None:
+                        evo._finish(record, failed)
+                        continue
+                    evo.emit("start", id=record["id"], iteration=iteration,
+                             parent=record["parent"], note=record["note"])
+                    worker = free.pop()
+                    running[pool.submit(evo._evaluate, record, worker)] = (record, worker, t0)
+                if not running:
+                    continue
+                finished, _ = wait(running, return_when=FIRST_COMPLETED)
+                for future in finished:
+                    record, worker, t0 = running.pop(future)
+                    result = future.result()
+                    result["seconds"] = time.time() - t0
+                    result["worker"] = envs[workers.index(worker)] or workers.index(worker)
+                    evo._finish(record, result)
+                    free.append(worker)
+    finally:
+        for w in workers:
+            w.close()
+        evo.worker.close()
+    return evo.best()
