@@ -37,7 +37,6 @@ def main(names):
             out.mkdir()
             shutil.copytree(result["bag"], out / "bag")
             shutil.copytree(result["policy"], out / "policy")
-            shutil.copy(out / "policy" / "interface.py", out / "interface.py")  # φ and R used
         print(f"{name}: {result['steps']} steps, success {result['success']} -> {out}")
 
 

@@ -30,7 +30,7 @@ def test_sample_bag_decodes_and_rescores(name):
     for topic, count in counts.items():  # T actions, T+1 raw states
         assert count == (steps if topic.rsplit("/", 1)[-1] in ("obs", "action", "reward")
                          else steps + 1), topic
-    out = score(sample / "bag", sample / "interface.py")
+    out = score(sample / "bag", sample / "policy" / "interface.py")
     assert out["match"] and out["candidate"] == "c0000" and out["steps"] == steps
 
 
