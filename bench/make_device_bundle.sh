@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# Builds .mjdev/, what the device machine needs for bench/device_mujoco.sh: it has JAX
+# but not MuJoCo, and no network. Run from the repository root with the [mujoco] extra
+# installed here; then carry ".mjdev" and run, there:
+#   cd .mjdev && timeout 320 bash bench/device_mujoco.sh $OUT go1-push --seeds 1 --rollout
+set -euo pipefail
+out=.mjdev
+py=${PYTHON:-python3}
+rm -rf "$out" && mkdir -p "$out/whl" "$out/assets/menagerie" "$out/assets/playground"
+cp -r limen tasks bench "$out/"
+# py3.12 wheels for the device (the carry limit is 64 MiB in all)
+$py -m pip download -q --no-deps --python-version 3.12 --only-binary=:all: \
+  --platform manylinux_2_28_x86_64 -d "$out/whl" mujoco==4.0.1 mujoco-core==4.0.1 \
+  mujoco-mjx==3.17.0 glfw==2.11.1 trimesh==5.2.4
+# Only the scene files and meshes the two tasks load, from the installed packages.
+$py - "$out/assets" <<'PY'
+import shutil, sys
+from pathlib import Path
+from tasks._mujoco import menagerie_dir, playground_dir
+dst = Path(sys.argv[1])
+for robot in ("unitree_go1", "franka_emika_panda"):
+    src = menagerie_dir(robot)
+    (dst / "menagerie" / robot).mkdir(parents=True)
+    for f in src.glob("*.xml"):
+        shutil.copy(f, dst / "menagerie" / robot)
+    shutil.copytree(src / "assets", dst / "menagerie" / robot / "assets")
+for rel in ("locomotion/go1/xmls", "manipulation/franka_emika_panda/xmls"):
+    shutil.copytree(playground_dir() / rel, dst / "playground" / rel)
+PY
+tar cJf "$out/assets.tar.xz" -C "$out" assets && rm -r "$out/assets"
+du -sh "$out"
