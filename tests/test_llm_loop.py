@@ -52,10 +52,10 @@ def compute_reward(state, action, next_state):
 CODELESS = "Idea: add the agent's direction to the observation. That should help a lot."
 
 
-def _evolution(root, url, steps_settings=None, **kw):
-    settings = Settings(task="gridworld-easy", mutator="anthropic", budget=TINY, seconds=300,
-                        memory_mb=4000, llm={"base_url": url, "timeout": 0.5,
-                                             "max_retries": 1}, **kw)
+def _evolution(root, url, mutator="anthropic", **kw):
+    llm = kw.pop("llm", {"base_url": url, "timeout": 0.5, "max_retries": 1})
+    settings = Settings(task="gridworld-easy", mutator=mutator, budget=TINY, seconds=300,
+                        memory_mb=4000, llm=llm, **kw)
     os.environ.setdefault("ANTHROPIC_API_KEY", "test-key")
     return Evolution(settings, RunStore(root))
 
@@ -152,6 +152,22 @@ def test_cost_limit_and_repeated_failures_stop_the_run_cleanly(recorded, tmp_pat
         evo = _evolution(tmp_path / "key", llm.url, iterations=5)
         evo.run()
         assert len(evo.records) == 2 and "rejected the API key" in evo.stopped
+
+
+def test_the_loop_survives_an_openai_compatible_endpoint_too(recorded, tmp_path):
+    script = [("status", 500), ("status", 500), ("malformed",), ("ok", CODELESS)]
+    with FakeLLM(script) as llm:
+        _seeded(recorded, tmp_path / "oai")
+        evo = _evolution(tmp_path / "oai", llm.url + "/v1", mutator="openai", iterations=3,
+                         max_mutator_failures=5, llm={"base_url": llm.url + "/v1",
+                                                      "model": "gpt-4o-mini", "timeout": 0.5,
+                                                      "max_retries": 1})
+        evo.run()
+        paths = {r["path"] for r in llm.requests}
+    errors = [r["error"] for r in evo.records[1:]]
+    assert len(errors) == 3 and paths == {"/v1/chat/completions"} and evo.stopped is None
+    assert "HTTP 500" in errors[0] and "malformed reply" in errors[1] and "no code" in errors[2]
+    assert evo.records[3]["meta"]["llm"]["cost_usd"] > 0  # gpt-4o-mini is in the table
 
 
 def test_iid_sends_the_same_prompt_every_time(recorded, tmp_path):
