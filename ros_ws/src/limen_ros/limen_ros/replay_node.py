@@ -15,7 +15,8 @@ class Replay(Node):
     def __init__(self):
         super().__init__("limen_replay")
         p = {name: self.declare_parameter(name, default).value for name, default in [
-            ("bag", ""), ("rate", 1.0), ("exclude", ""), ("start_delay_s", 1.0), ("loop", False)]}
+            ("bag", ""), ("rate", 1.0), ("exclude", ""), ("start_delay_s", 1.0), ("loop", False),
+            ("wait_subscribers_s", 10.0)]}
         if not p["bag"]:
             raise SystemExit("replay: set -p bag:=runs/NAME/bags/c0003-0")
         self.p = p
@@ -39,7 +40,13 @@ class Replay(Node):
                     pkg, _, name = conn.msgtype.split("/")
                     cls = getattr(importlib.import_module(f"{pkg}.msg"), name)
                     self.pubs[conn.topic] = self.create_publisher(cls, conn.topic, STREAM_QOS)
-            time.sleep(0.5)  # new publishers: give discovery a moment
+            # Messages sent before a subscriber has matched are lost: wait (bounded) until
+            # every topic has one, as discovery now and then takes seconds.
+            deadline = time.monotonic() + self.p["wait_subscribers_s"]
+            while time.monotonic() < deadline and any(
+                    pub.get_subscription_count() == 0 for pub in self.pubs.values()):
+                time.sleep(0.05)
+            time.sleep(0.2)
             t_bag0, t_wall0 = None, time.monotonic()
             for conn, stamp, data in reader.messages():
                 if conn.topic not in self.pubs:
