@@ -198,8 +198,6 @@ class DistributedEvolution:
 
     def pump(self) -> list[dict]:
         """Propose while there is room; returns the messages to publish now."""
-        from limen.program import Rejected, check_static, combine, Interface
-
         out = []
         while self.todo and len(self.pending) < self.parallel:
             if self.evo.should_stop():  # cost limit, failed mutations: propose no more
@@ -210,17 +208,11 @@ class DistributedEvolution:
             t0 = time.time()
             record, failed = self.evo.propose(iteration)
             if failed is None:
-                interface = Interface(record["observation"], record["reward"])
-                try:
-                    check_static(interface)  # cheap and safe here: no need to ship it out
-                except Rejected as e:
-                    failed = {"ok": False, "stage": e.stage, "error": e.message,
-                              "failure": "rejected"}
+                failed = self.evo.prepare(record)  # cheap and safe here: no need to ship it
             if failed is not None:
                 failed["seconds"] = time.time() - t0
                 self.evo._finish(record, failed)
                 continue
-            self.evo.store.write_code(record["id"], combine(interface, f"candidate {record['id']}"))
             self.evo.emit("start", id=record["id"], iteration=iteration,
                           parent=record["parent"], note=record["note"])
             self.pending[record["id"]] = record

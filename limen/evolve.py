@@ -137,13 +137,21 @@ class Evolution:
 
     # ---- one candidate
 
-    def _evaluate(self, record: dict, worker: Worker | None = None) -> dict:
+    def prepare(self, record: dict) -> dict | None:
+        """The source checks that are safe here, then the code file; a rejection result,
+        or None when the candidate should be sent to a worker (here or a sim node)."""
         interface = Interface(record["observation"], record["reward"])
         try:
             check_static(interface)
         except Rejected as e:
             return {"ok": False, "stage": e.stage, "error": e.message, "failure": "rejected"}
         self.store.write_code(record["id"], combine(interface, f"candidate {record['id']}"))
+        return None
+
+    def _evaluate(self, record: dict, worker: Worker | None = None) -> dict:
+        rejected = self.prepare(record)
+        if rejected is not None:
+            return rejected
         self.emit("stage", id=record["id"], stage="queued")
         out = (worker or self.worker).run(
             "limen.evolve:evaluate_job",
