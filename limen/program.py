@@ -211,6 +211,36 @@ def _explain_trace_error(e: Exception, what: str) -> Rejected:
     return Rejected("shape", f"calling {what} on a real state raised {name}: {text}")
 
 
+class _SimOnlyAccess(Exception):
+    pass
+
+
+class _SimOnly:
+    """Stands in for ``state.sim`` while tracing: robot-side states and bag replays have
+    only ``data`` and ``info``, so a program that reads the simulator's internals would
+    train here and break on deployment."""
+
+    def __getitem__(self, key):
+        raise _SimOnlyAccess(repr(key))
+
+    def __getattr__(self, name):
+        raise _SimOnlyAccess(name)
+
+
+def _robot_side(fn):
+    def call(*args):
+        args = [a._replace(sim=_SimOnly()) if "sim" in getattr(a, "_fields", ()) else a
+                for a in args]
+        return fn(*args)
+    return call
+
+
+def _explain_sim_access(e: _SimOnlyAccess, what: str) -> Rejected:
+    return Rejected("shape", f"{what} reads state.sim[{e}], which exists only inside the "
+                             "simulator; read state.data and state.info, the fields a robot "
+                             "and a recorded bag also have")
+
+
 def trace_interface(interface: Interface, constants: dict, transitions) -> Checked:
     """Stages syntax to shape: load both programs and trace them on one real transition.
 
@@ -230,7 +260,9 @@ def trace_interface(interface: Interface, constants: dict, transitions) -> Check
     one_next = jax.tree.map(lambda x: x[0], next_states)
 
     try:
-        obs = jax.eval_shape(obs_fn, one)
+        obs = jax.eval_shape(_robot_side(obs_fn), one)
+    except _SimOnlyAccess as e:
+        raise _explain_sim_access(e, "get_observation(state)") from None
     except Exception as e:
         raise _explain_trace_error(e, "get_observation(state)") from None
     if not hasattr(obs, "shape"):
@@ -249,7 +281,9 @@ def trace_interface(interface: Interface, constants: dict, transitions) -> Check
         notes.append(f"observation dtype {obs.dtype} is cast to float32")
 
     try:
-        rew = jax.eval_shape(rew_fn, one, actions[0], one_next)
+        rew = jax.eval_shape(_robot_side(rew_fn), one, actions[0], one_next)
+    except _SimOnlyAccess as e:
+        raise _explain_sim_access(e, "compute_reward(state, action, next_state)") from None
     except Exception as e:
         raise _explain_trace_error(e, "compute_reward(state, action, next_state)") from None
     if not hasattr(rew, "shape") or rew.shape not in ((), (1,)):

@@ -18,7 +18,7 @@ import jax.numpy as jnp  # noqa: E402
 from limen.evaluate import evaluate_interface  # noqa: E402
 from limen.policy import load_policy, save_policy  # noqa: E402
 from limen.ppo import init_policy  # noqa: E402
-from limen.program import Interface, run_checks, trace_interface  # noqa: E402
+from limen.program import Interface, Rejected, run_checks, trace_interface  # noqa: E402
 from limen.rollout import interface_functions, rollout  # noqa: E402
 from tasks import go1_push, panda_track  # noqa: E402
 
@@ -144,6 +144,24 @@ def test_go1_interfaces_on_real_states(go1, source):
     checked = trace_interface(iface, go1.constants, lambda: _transitions(go1))
     notes = run_checks(checked, *_transitions(go1))
     assert checked.obs_dim == (52 if source == "default" else 64) and notes == []
+
+
+SIM_READER_OBS = PAPER_STYLE_GO1.replace(
+    'info["last_act"],', 'info["last_act"], state.sim["plan"].reshape(-1),')
+SIM_READER_REWARD = PAPER_STYLE_GO1.replace(
+    'dist = jnp.linalg.norm(next_state.info["pos_xy"])',
+    'dist = jnp.linalg.norm(next_state.sim["data"].qpos[:2])')
+
+
+@pytest.mark.parametrize("source,what", [(SIM_READER_OBS, "get_observation"),
+                                         (SIM_READER_REWARD, "compute_reward")])
+def test_programs_reading_simulator_internals_are_rejected(go1, source, what):
+    # state.sim is absent on the robot and in bag replays: such a program must not train.
+    from limen.evaluate import _transitions
+    with pytest.raises(Rejected) as e:
+        trace_interface(Interface.from_text(source), go1.constants, lambda: _transitions(go1))
+    assert e.value.message.startswith(what) and "state.sim[" in e.value.message
+    assert "state.data and state.info" in e.value.message
 
 
 def test_go1_training_export_and_native_rollout(go1, go1_step, tmp_path):
