@@ -184,9 +184,7 @@ class DistributedEvolution:
         self._rollout_offered = False
 
     def start(self) -> None:
-        self.evo.restore()
-        done = {r["iteration"] for r in self.evo.records}
-        self.todo = [i for i in range(self.evo.s.iterations + 1) if i not in done]
+        self.todo = self.evo.resume()
 
     def _payload(self, record: dict) -> dict:
         s = self.evo.s

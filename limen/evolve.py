@@ -269,19 +269,22 @@ class Evolution:
         result["seconds"] = time.time() - t0
         return self._finish(record, result)
 
-    def run(self) -> dict | None:
-        if self.s.devices or self.s.workers > 1:
-            from limen.parallel import run_parallel
-            return run_parallel(self)
+    def resume(self) -> list[int]:
+        """Load what the run directory holds; the iterations still to evaluate."""
         self.restore()
         done = {r["iteration"] for r in self.records}
         self.emit("resume", done=len(done), total=self.s.iterations + 1,
                   torn=self.store.torn_lines, stats=self.archive.stats(), best=self.best(),
                   cost=self.cost())
+        return [i for i in range(self.s.iterations + 1) if i not in done]
+
+    def run(self) -> dict | None:
+        if self.s.devices or self.s.workers > 1:
+            from limen.parallel import run_parallel
+            return run_parallel(self)
+        todo = self.resume()
         try:
-            for iteration in range(self.s.iterations + 1):
-                if iteration in done:
-                    continue
+            for iteration in todo:
                 if self.should_stop():
                     self.emit("stop", reason=self.stopped, cost=self.cost())
                     break

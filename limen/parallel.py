@@ -29,11 +29,7 @@ def run_parallel(evo) -> dict | None:
     s = evo.s
     envs = worker_envs(s.devices, s.workers)
     workers = [Worker(Limits(s.seconds, s.memory_mb), env=env) for env in envs]
-    evo.restore()
-    done = {r["iteration"] for r in evo.records}
-    todo = [i for i in range(s.iterations + 1) if i not in done]
-    evo.emit("resume", done=len(done), total=s.iterations + 1, torn=evo.store.torn_lines,
-             stats=evo.archive.stats(), best=evo.best(), cost=evo.cost())
+    todo = evo.resume()
     free = list(workers)
     running = {}  # future -> (record, worker, t0)
     try:
