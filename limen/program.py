@@ -196,9 +196,29 @@ class Checked:
     notes: list = field(default_factory=list)
 
 
+class _SimOnlyAccess(Exception):
+    pass
+
+
+class _SimOnly:
+    """Stands in for ``state.sim`` while tracing: robot-side states and bag replays have
+    only ``data`` and ``info``, so a program that reads the simulator's internals would
+    train here and break on deployment."""
+
+    def __getitem__(self, key):
+        raise _SimOnlyAccess(f"[{key!r}]")
+
+    def __getattr__(self, name):
+        raise _SimOnlyAccess(f".{name}")
+
+
 def _explain_trace_error(e: Exception, what: str) -> Rejected:
     import jax
 
+    if isinstance(e, _SimOnlyAccess):
+        return Rejected("shape", f"{what} reads state.sim{e}, which exists only inside the "
+                                 "simulator; read state.data and state.info, the fields a "
+                                 "robot and a recorded bag also have")
     name = type(e).__name__
     text = str(e).strip().splitlines()[0] if str(e).strip() else ""
     tracer_errors = (jax.errors.TracerBoolConversionError, jax.errors.ConcretizationTypeError,
@@ -211,34 +231,12 @@ def _explain_trace_error(e: Exception, what: str) -> Rejected:
     return Rejected("shape", f"calling {what} on a real state raised {name}: {text}")
 
 
-class _SimOnlyAccess(Exception):
-    pass
-
-
-class _SimOnly:
-    """Stands in for ``state.sim`` while tracing: robot-side states and bag replays have
-    only ``data`` and ``info``, so a program that reads the simulator's internals would
-    train here and break on deployment."""
-
-    def __getitem__(self, key):
-        raise _SimOnlyAccess(repr(key))
-
-    def __getattr__(self, name):
-        raise _SimOnlyAccess(name)
-
-
 def _robot_side(fn):
     def call(*args):
         args = [a._replace(sim=_SimOnly()) if "sim" in getattr(a, "_fields", ()) else a
                 for a in args]
         return fn(*args)
     return call
-
-
-def _explain_sim_access(e: _SimOnlyAccess, what: str) -> Rejected:
-    return Rejected("shape", f"{what} reads state.sim[{e}], which exists only inside the "
-                             "simulator; read state.data and state.info, the fields a robot "
-                             "and a recorded bag also have")
 
 
 def trace_interface(interface: Interface, constants: dict, transitions) -> Checked:
@@ -261,8 +259,6 @@ def trace_interface(interface: Interface, constants: dict, transitions) -> Check
 
     try:
         obs = jax.eval_shape(_robot_side(obs_fn), one)
-    except _SimOnlyAccess as e:
-        raise _explain_sim_access(e, "get_observation(state)") from None
     except Exception as e:
         raise _explain_trace_error(e, "get_observation(state)") from None
     if not hasattr(obs, "shape"):
@@ -282,8 +278,6 @@ def trace_interface(interface: Interface, constants: dict, transitions) -> Check
 
     try:
         rew = jax.eval_shape(_robot_side(rew_fn), one, actions[0], one_next)
-    except _SimOnlyAccess as e:
-        raise _explain_sim_access(e, "compute_reward(state, action, next_state)") from None
     except Exception as e:
         raise _explain_trace_error(e, "compute_reward(state, action, next_state)") from None
     if not hasattr(rew, "shape") or rew.shape not in ((), (1,)):
