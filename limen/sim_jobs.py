@@ -12,10 +12,14 @@ from limen.sandbox import Limits, Worker
 EVALUATE_KEYS = ("task", "observation", "reward", "budget", "ppo", "seed")
 
 
+def _limits(payload: dict) -> Limits:
+    return Limits(payload.get("seconds", 900.0), payload.get("memory_mb", 8192))
+
+
 def evaluate(payload: dict, worker: Worker) -> dict:
     """``limen.evolve:evaluate_job`` in the sandbox, exactly as ``Evolution`` runs it."""
     out = worker.run("limen.evolve:evaluate_job", {k: payload[k] for k in EVALUATE_KEYS},
-                     limits=Limits(payload.get("seconds", 900.0), payload.get("memory_mb", 8192)))
+                     limits=_limits(payload))
     if out.ok:
         return out.value
     return {"ok": False, "stage": "sandbox", "error": out.error, "trace": out.trace,
@@ -48,7 +52,8 @@ def rollout_job(task: str, observation: str, reward: str, budget: dict, ppo: dic
     traj = rollout(t, Interface(observation, reward), load_policy(policy_dir), seed=seed)
     return {"raw": {k: np.asarray(v) for k, v in traj.raw.items()}, "obs": traj.obs,
             "action": traj.action, "reward": traj.reward, "success": traj.success,
-            "metric": {k: (v.item() if hasattr(v, "item") else v) for k, v in traj.metric.items()}}
+            "metric": {k: (v.item() if hasattr(v, "item") else v) for k, v in traj.metric.items()},
+            "ctrl_dt": t.constants.get("CTRL_DT")}
 
 
 def rollout(payload: dict, worker: Worker, out_dir: str | None = None, on_step=None) -> dict:
@@ -62,7 +67,7 @@ def rollout(payload: dict, worker: Worker, out_dir: str | None = None, on_step=N
     policy_dir = root / "policies" / cid
     args = {k: payload[k] for k in EVALUATE_KEYS}
     out = worker.run("limen.sim_jobs:rollout_job", {**args, "policy_dir": str(policy_dir)},
-                     limits=Limits(payload.get("seconds", 900.0), payload.get("memory_mb", 8192)))
+                     limits=_limits(payload))
     if not out.ok:
         return {"ok": False, "error": out.error, "failure": out.kind}
     v = out.value
@@ -73,9 +78,7 @@ def rollout(payload: dict, worker: Worker, out_dir: str | None = None, on_step=N
     traj = Trajectory(v["raw"], v["obs"], v["action"], v["reward"], v["success"],
                       {"candidate": cid, "fitness": payload.get("fitness", ""),
                        "interface": f"code/{cid}.py"})
-    from limen.task import load_task
-
-    dt = load_task(payload["task"]).constants.get("CTRL_DT", payload.get("dt", 0.05))
+    dt = v.get("ctrl_dt") or payload.get("dt", 0.05)  # the worker loaded the task
     write_bag(bag, traj, payload["task"], dt=dt, start_ns=time.time_ns())
     if on_step is not None:
         on_step(traj, payload["task"])
