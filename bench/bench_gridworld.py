@@ -5,8 +5,10 @@
 2. LIMEN's train function: env step + φ + R + PPO update (one ``advance`` chunk),
    with the default interface and with a larger offline-evolved one.
    The ratio of 2 to 1 is printed: how much of the raw simulator speed training keeps.
-3. Seconds per candidate as the evolution loop pays them (check, compile, run), for a
-   candidate stopped by the cascade and for one that trains the full 3-seed budget.
+3. Seconds per candidate as the evolution loop pays them (check, compile, run): in one
+   sandboxed worker with the task's XLA flags, as ``limen evolve`` runs it, the first
+   candidate (worker start included), then a candidate stopped by the cascade and another
+   that trains the full 3-seed budget.
 
     python bench/bench_gridworld.py --task gridworld-easy [--json out.json]
 """
@@ -114,6 +116,14 @@ def main():
         p = mut.propose(MutationContext(task, parent, rng=random.Random(i)))
         parent = {"id": f"c{i}", "meta": p.meta, "fitness": 0.0}
     evolved = p.interface
+    # Another one for the full-budget row: a warm worker compiling the same program twice
+    # would reuse XLA's autotuning results and flatter the second compile.
+    for i in range(6, 8):
+        q = mut.propose(MutationContext(task, parent, rng=random.Random(i)))
+        parent = {"id": f"c{i}", "meta": q.meta, "fitness": 0.0}
+    evolved_b = q.interface
+    if evolved_b == evolved:
+        raise SystemExit("the offline mutator repeated itself: pick other seeds")
 
     rows = {"device": device_name(), "host": platform.node(), "task": task.name,
             "num_envs": budget.num_envs, "seeds": budget.seeds}
@@ -128,16 +138,17 @@ def main():
 
     if not args.skip_candidates:
         from limen.sandbox import Limits, Worker
+        from limen.task import worker_env
 
         # As in a run: one worker serves every candidate. The first job pays the worker's
         # start (imports, sampling states); then a candidate the cascade stops (threshold
         # above any success) and one that trains the full budget.
-        with Worker(Limits(1800, 60_000)) as w:
+        with Worker(Limits(1800, 60_000), env=worker_env(task)) as w:
             rows["candidate_first"] = candidate_seconds(w, task.name, default,
                                                         {"cascade_threshold": 1.01})
             rows["candidate_cascade"] = candidate_seconds(w, task.name, evolved,
                                                           {"cascade_threshold": 1.01})
-            rows["candidate_full"] = candidate_seconds(w, task.name, evolved, {})
+            rows["candidate_full"] = candidate_seconds(w, task.name, evolved_b, {})
 
     print(f"\n== {task.name} on {rows['device']} ({budget.num_envs} envs x {budget.seeds} seeds)")
     print(f"raw xminigrid env.step (random actions)  {rows['raw_env_steps_per_s']:>12,.0f} steps/s")
@@ -155,7 +166,7 @@ def main():
     if "candidate_full" in rows:
         ref = (122.0, 155.0)  # the reference implementation on one H100 (project brief)
         w = rows["candidate_full"]["wall_s"]
-        print(f"full candidate vs reference 122-155 s on H100: {w / ref[0]:.3f}-{w / ref[1]:.3f} "
+        print(f"full candidate vs reference 122-155 s on H100: {w / ref[1]:.3f}-{w / ref[0]:.3f} "
               f"of its time (target <= 0.1)")
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=2))

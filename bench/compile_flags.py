@@ -10,7 +10,7 @@ import subprocess
 import sys
 
 FLAGSETS = {
-    "default": "",
+    "xla-default": "",
     "no-autotune": "--xla_gpu_autotune_level=0",
     "no-autotune-no-triton-gemm": "--xla_gpu_autotune_level=0 --xla_gpu_enable_triton_gemm=false",
 }

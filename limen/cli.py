@@ -155,8 +155,9 @@ def cmd_eval(args) -> int:
     budget = task.budget._replace(**_budget_overrides(args))
     if not args.no_sandbox:
         from limen.sandbox import Limits, Worker
+        from limen.task import worker_env
 
-        with Worker(Limits(args.seconds, args.memory_mb)) as w:
+        with Worker(Limits(args.seconds, args.memory_mb), env=worker_env(task)) as w:
             out = w.run("limen.evolve:evaluate_job",
                         {"task": args.task, "observation": text, "reward": reward,
                          "budget": _budget_overrides(args), "ppo": {}, "seed": args.seed})

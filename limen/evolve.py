@@ -20,7 +20,7 @@ from limen.program import (Interface, Rejected, check_static, combine, constants
                            reward_node_count)
 from limen.sandbox import Limits, Worker
 from limen.store import RunStore
-from limen.task import load_task
+from limen.task import load_task, worker_env
 
 
 @dataclass
@@ -109,7 +109,8 @@ class Evolution:
         self.emit = on_event or (lambda kind, **data: None)
         self.streak = 0  # consecutive failed mutations in this process
         self.stopped: str | None = None  # why the run ended early
-        self.worker = worker or Worker(Limits(settings.seconds, settings.memory_mb))
+        self.worker = worker or Worker(Limits(settings.seconds, settings.memory_mb),
+                                       env=worker_env(self.task))
         self.archive = Archive()
         self.records: list[dict] = []
 

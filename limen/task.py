@@ -71,10 +71,24 @@ class Task:
     success_from_raw: Callable | None = None  # raw dict of (T+1, ...) arrays -> bool
     score_raw: Callable | None = None  # the same -> {"success": bool, task metrics...}
     native: Callable | None = None  # () -> a plain-MuJoCo simulator (reset(state), step(action))
+    # XLA flags for the processes that train this task, put before the user's XLA_FLAGS
+    # (which win). Compile-bound tasks trade kernel autotuning for compile time.
+    xla_flags: str = ""
 
     @property
     def discrete(self) -> bool:
         return self.num_actions is not None
+
+
+def worker_env(task: Task, env: dict | None = None) -> dict:
+    """The environment of a worker that trains ``task``: ``env`` plus the task's XLA flags."""
+    env = dict(env or {})
+    if task.xla_flags:
+        import os
+
+        user = env.get("XLA_FLAGS", os.environ.get("XLA_FLAGS", ""))
+        env["XLA_FLAGS"] = f"{task.xla_flags} {user}".strip()
+    return env
 
 
 def _task_modules():

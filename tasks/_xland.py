@@ -188,6 +188,9 @@ def xland_task(*, name, description, env_id, goal, rules, init_tiles, max_steps,
         offline=offline,
         family="xland",
         simulator=(env, params),
+        # Compile is most of a candidate's cost here: on an H100 these cut a fresh
+        # worker's compile 17.6 -> 11.7 s at the same run time (bench/RESULTS.md).
+        xla_flags="--xla_gpu_autotune_level=0 --xla_gpu_enable_triton_gemm=false",
     )
     _add_raw_hooks(task, height, width)
     return task

@@ -48,3 +48,20 @@ def test_exception_comes_back_with_its_traceback(worker):
 def test_worker_serves_again_after_every_failure(worker):
     out = worker.run("sandbox_jobs:echo", {"value": "again"})
     assert out.ok and out.value["value"] == "again"
+
+
+def test_a_tasks_xla_flags_reach_its_worker_and_the_users_come_last(monkeypatch, tmp_path):
+    from limen.evolve import Evolution, Settings
+    from limen.store import RunStore
+    from limen.task import load_task, worker_env
+
+    task = load_task("gridworld-easy")
+    assert "--xla_gpu_autotune_level=0" in task.xla_flags
+    # XLA keeps the last of a repeated flag, so the user's own setting wins.
+    monkeypatch.setenv("XLA_FLAGS", "--xla_gpu_autotune_level=4")
+    evo = Evolution(Settings(task=task.name), RunStore(tmp_path / "run"))
+    assert evo.worker.env == worker_env(task)
+    with Worker(Limits(seconds=20, memory_mb=600), env=evo.worker.env) as w:
+        out = w.run("sandbox_jobs:environment", {"name": "XLA_FLAGS"})
+    assert out.ok
+    assert out.value.split() == task.xla_flags.split() + ["--xla_gpu_autotune_level=4"]
