@@ -19,7 +19,6 @@ import argparse
 import json
 import os
 import platform
-import random
 import sys
 import time
 from pathlib import Path
@@ -103,25 +102,18 @@ def main():
     ap.add_argument("--skip-candidates", action="store_true")
     args = ap.parse_args()
 
-    from limen.mutators import MutationContext, make_mutator
     from limen.program import Interface
     from limen.task import load_task
+    from offline_chain import offline_chain
 
     task = load_task(args.task)
     budget = task.budget if args.num_envs is None else task.budget._replace(num_envs=args.num_envs)
     default = Interface(task.default_observation, task.default_reward)
-    # A larger interface, like the ones evolution finds: several offline mutations in a row.
-    parent, mut = {"id": "c0", "meta": {}, "fitness": 0.0}, make_mutator("offline")
-    for i in range(6):
-        p = mut.propose(MutationContext(task, parent, rng=random.Random(i)))
-        parent = {"id": f"c{i}", "meta": p.meta, "fitness": 0.0}
-    evolved = p.interface
-    # Another one for the full-budget row: a warm worker compiling the same program twice
-    # would reuse XLA's autotuning results and flatter the second compile.
-    for i in range(6, 8):
-        q = mut.propose(MutationContext(task, parent, rng=random.Random(i)))
-        parent = {"id": f"c{i}", "meta": q.meta, "fitness": 0.0}
-    evolved_b = q.interface
+    # A larger interface for the train-function rows and the cascade candidate, and another
+    # for the full-budget one: a warm worker compiling the same program twice would reuse
+    # XLA's autotuning results and flatter the second compile.
+    chain = offline_chain(task, 8)
+    evolved, evolved_b = chain[5], chain[7]
     if evolved_b == evolved:
         raise SystemExit("the offline mutator repeated itself: pick other seeds")
 

@@ -8,7 +8,9 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
+BENCH = str(Path(__file__).resolve().parent)  # offline_chain.py
 FLAGSETS = {
     "xla-default": "",
     "no-autotune": "--xla_gpu_autotune_level=0",
@@ -16,17 +18,14 @@ FLAGSETS = {
 }
 
 CHILD = r"""
-import json, random, sys, time
+import json, sys, time
 t0 = time.perf_counter()
+sys.path.insert(0, sys.argv[2])
 from limen.evaluate import evaluate_interface
-from limen.mutators import MutationContext, make_mutator
 from limen.task import load_task
+from offline_chain import offline_chain
 task = load_task(sys.argv[1])
-parent, mut = {"id": "c0", "meta": {}, "fitness": 0.0}, make_mutator("offline")
-for i in range(6):
-    p = mut.propose(MutationContext(task, parent, rng=random.Random(i)))
-    parent = {"id": f"c{i}", "meta": p.meta, "fitness": 0.0}
-r = evaluate_interface(task, p.interface)
+r = evaluate_interface(task, offline_chain(task, 6)[-1])
 print(json.dumps({**r["timings"], "fitness": r["fitness"], "stage": r["stage"],
                   "process_s": time.perf_counter() - t0}))
 """
@@ -38,7 +37,7 @@ def main():
     args = ap.parse_args()
     for name, flags in FLAGSETS.items():
         env = {**os.environ, "XLA_FLAGS": (os.environ.get("XLA_FLAGS", "") + " " + flags).strip()}
-        out = subprocess.run([sys.executable, "-c", CHILD, args.task], env=env,
+        out = subprocess.run([sys.executable, "-c", CHILD, args.task, BENCH], env=env,
                              capture_output=True, text=True)
         line = out.stdout.strip().splitlines()[-1] if out.stdout.strip() else out.stderr[-500:]
         try:

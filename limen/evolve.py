@@ -109,10 +109,13 @@ class Evolution:
         self.emit = on_event or (lambda kind, **data: None)
         self.streak = 0  # consecutive failed mutations in this process
         self.stopped: str | None = None  # why the run ended early
-        self.worker = worker or Worker(Limits(settings.seconds, settings.memory_mb),
-                                       env=worker_env(self.task))
+        self.worker = worker or self.new_worker()
         self.archive = Archive()
         self.records: list[dict] = []
+
+    def new_worker(self, env: dict | None = None) -> Worker:
+        """A sandboxed worker with the run's limits and the task's environment (+ ``env``)."""
+        return Worker(Limits(self.s.seconds, self.s.memory_mb), env=worker_env(self.task, env))
 
     # ---- state
 

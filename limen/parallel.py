@@ -15,8 +15,6 @@ from __future__ import annotations
 import time
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 
-from limen.sandbox import Limits, Worker
-from limen.task import worker_env
 
 
 def worker_envs(devices: list[str] | None, workers: int) -> list[dict]:
@@ -29,8 +27,7 @@ def worker_envs(devices: list[str] | None, workers: int) -> list[dict]:
 def run_parallel(evo) -> dict | None:
     s = evo.s
     envs = worker_envs(s.devices, s.workers)
-    workers = [Worker(Limits(s.seconds, s.memory_mb), env=worker_env(evo.task, env))
-               for env in envs]
+    workers = [evo.new_worker(env) for env in envs]
     todo = evo.resume()
     free = list(workers)
     running = {}  # future -> (record, worker, t0)

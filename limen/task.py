@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import os
 import pkgutil
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -84,8 +85,6 @@ def worker_env(task: Task, env: dict | None = None) -> dict:
     """The environment of a worker that trains ``task``: ``env`` plus the task's XLA flags."""
     env = dict(env or {})
     if task.xla_flags:
-        import os
-
         user = env.get("XLA_FLAGS", os.environ.get("XLA_FLAGS", ""))
         env["XLA_FLAGS"] = f"{task.xla_flags} {user}".strip()
     return env
