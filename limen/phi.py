@@ -5,6 +5,7 @@ to score); a task without them says so instead of guessing."""
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -25,11 +26,11 @@ def load_interface(path, task):
     .py exported by a run, checked and loaded the way candidates are."""
     import jax
 
-    from limen.program import OBS_FN, REWARD_FN, Interface, check_static, load_function
+    from limen.program import REWARD_FN, Interface, check_static, load_function
 
     text = Path(path).read_text()
     check_static(Interface.from_text(text))
-    observe = load_function(text, "observation", OBS_FN, task.constants)
+    observe = _observation_fn(text, task)
     reward = load_function(text, "reward", REWARD_FN, task.constants)
     to_state = _hook(task, "state_from_raw")
     obs_j = jax.jit(lambda raw: observe(to_state(raw)))
@@ -38,50 +39,197 @@ def load_interface(path, task):
             lambda raw, a, nxt: float(rew_j(raw, a, nxt)), obs_j, rew_j)
 
 
+def _observation_fn(text: str, task):
+    import jax.numpy as jnp
+
+    from limen.program import OBS_FN, load_function
+
+    fn = load_function(text, "observation", OBS_FN, task.constants)
+    return lambda state: jnp.asarray(fn(state), jnp.float32).reshape(-1)
+
+
+# A raw-state message carries its step's stamp (ns): JointState in header.stamp, a
+# MultiArray as a last layout dim of size 1 labelled "stamp:<19 digits>" (fixed width,
+# so an encoder can patch it into a cached prefix). Readers of the shape drop that dim.
+STAMP_PREFIX = "stamp:"
+
+
+def stamp_label(stamp_ns: int) -> str:
+    return f"{STAMP_PREFIX}{int(stamp_ns):019d}"
+
+
+def stamp_of(labels) -> int | None:
+    """The stamp in a layout's dim labels (the last one), or None if unstamped."""
+    if labels and labels[-1].startswith(STAMP_PREFIX):
+        try:
+            return int(labels[-1][len(STAMP_PREFIX):])
+        except ValueError:
+            return None
+    return None
+
+
+class FrameLayout:
+    """Where each raw field sits in a frame's flat buffers, one buffer per dtype: φ is
+    compiled for those few buffers, so a call converts 1-2 arrays, not one per field."""
+
+    def __init__(self, fields: dict):
+        self.fields = fields  # name -> (shape, dtype)
+        self.dtypes: list[np.dtype] = []
+        self.slots: dict[str, tuple[int, int, int, tuple]] = {}
+        sizes: list[int] = []
+        for name, (shape, dtype) in fields.items():
+            dtype = np.dtype(dtype)
+            if dtype not in self.dtypes:
+                self.dtypes.append(dtype)
+                sizes.append(0)
+            g = self.dtypes.index(dtype)
+            n = math.prod(shape)
+            self.slots[name] = (g, sizes[g], sizes[g] + n, tuple(shape))
+            sizes[g] += n
+        self.sizes = sizes
+
+    def new(self) -> list[np.ndarray]:
+        return [np.empty(n, d) for n, d in zip(self.sizes, self.dtypes)]
+
+    def unpack(self, buffers) -> dict:
+        """name -> array view (NumPy or traced JAX alike)."""
+        return {k: buffers[g][a:b].reshape(shape) for k, (g, a, b, shape) in self.slots.items()}
+
+    def pack(self, raw: dict) -> list[np.ndarray]:
+        bufs = self.new()
+        for k, (g, a, b, _) in self.slots.items():
+            bufs[g][a:b] = np.asarray(raw[k]).reshape(-1)
+        return bufs
+
+
+class FramePhi:
+    """φ of an exported interface compiled ahead of time for one frame's buffers
+    (``jax.jit(...).lower(...).compile()``): no tracing or dispatch decisions per call,
+    and a frame of another shape or dtype is an error, never a silent recompile."""
+
+    def __init__(self, path, task, layout: FrameLayout | None = None):
+        import jax
+
+        from limen.program import Interface, check_static
+
+        text = Path(path).read_text()
+        check_static(Interface.from_text(text))
+        self.layout = layout or FrameLayout(task_raw_fields(task))
+        observe, to_state = _observation_fn(text, task), _hook(task, "state_from_raw")
+        unpack = self.layout.unpack
+        specs = [jax.ShapeDtypeStruct((n,), d) for n, d in zip(self.layout.sizes,
+                                                                self.layout.dtypes)]
+        self.compiled = jax.jit(lambda *b: observe(to_state(unpack(b)))).lower(*specs).compile()
+        self.obs_dim = int(self.compiled.out_info.shape[0])
+
+    def __call__(self, buffers) -> np.ndarray:
+        return np.asarray(self.compiled(*buffers))
+
+    def raw(self, raw: dict) -> np.ndarray:
+        """φ of a raw dict (field -> array), packed first."""
+        return self(self.layout.pack(raw))
+
+
+class Frame(Mapping):
+    """One assembled frame: its buffers (what :class:`FramePhi` takes), its stamp, and
+    the fields by name as views."""
+
+    def __init__(self, layout: FrameLayout, buffers, stamp):
+        self.layout, self.buffers, self.stamp = layout, buffers, stamp
+
+    def __getitem__(self, name):
+        g, a, b, shape = self.layout.slots[name]
+        return self.buffers[g][a:b].reshape(shape)
+
+    def __iter__(self):
+        return iter(self.layout.slots)
+
+    def __len__(self):
+        return len(self.layout.slots)
+
+
+class _Pending:
+    __slots__ = ("buffers", "times")
+
+    def __init__(self, buffers):
+        self.buffers, self.times = buffers, {}
+
+
 class FrameAssembler:
     """Collects one message per raw field into a frame; checks each one.
 
-    A frame is emitted when every field has arrived. A message with the wrong number
-    of values or a NaN/inf is dropped; a frame whose fields arrived further apart than
-    ``max_skew_s`` is dropped as stale. ``counts`` says how many of each were dropped.
+    Stamped messages (``stamp`` given) are assembled by stamp, so a frame never mixes
+    two steps: a frame is emitted when every field of one stamp has arrived; older
+    unfinished stamps are then dropped (``incomplete``) and a message for a stamp at or
+    before the last emitted frame's is dropped (``late``). Unstamped messages are
+    assembled by arrival. Either way a message with the wrong number of values or a
+    NaN/inf is dropped, and fields that wait longer than ``max_skew_s`` for the rest
+    of their frame are dropped as stale. ``counts`` says how many of each.
     """
+
+    MAX_PENDING = 8  # stamps in flight; a later one pushes out the oldest
 
     def __init__(self, fields: dict, max_skew_s: float = 0.5):
         self.fields = fields  # name -> (shape, dtype)
+        self.layout = FrameLayout(fields)
         self.max_skew_s = max_skew_s
-        self.pending: dict[str, tuple[float, np.ndarray]] = {}
+        self.pending: dict = {}  # stamp (or None) -> _Pending
+        self.last_stamp = None
         self.counts = {"frames": 0, "bad_length": 0, "nonfinite": 0, "stale": 0,
-                       "superseded": 0, "unknown": 0}
+                       "superseded": 0, "unknown": 0, "late": 0, "incomplete": 0}
 
-    def add(self, name: str, values, now: float):
-        """Returns (frame or None, the reason this message was dropped or None)."""
-        if name not in self.fields:
+    def add(self, name: str, values, now: float, stamp: int | None = None):
+        """Returns (Frame or None, why something was dropped or None)."""
+        slot = self.layout.slots.get(name)
+        if slot is None:
             self.counts["unknown"] += 1
             return None, "unknown"
-        shape, dtype = self.fields[name]
-        a = np.asarray(values)
-        if a.size != math.prod(shape):
+        g, a, b, _ = slot
+        v = np.asarray(values).reshape(-1)
+        if v.size != b - a:
             self.counts["bad_length"] += 1
-            return None, f"{name}: {a.size} values, expected {math.prod(shape)}"
-        if a.dtype.kind == "f" and not np.all(np.isfinite(a)):
+            return None, f"{name}: {v.size} values, expected {b - a}"
+        if v.dtype.kind == "f" and not np.isfinite(v).all():
             self.counts["nonfinite"] += 1
             return None, f"{name}: NaN or inf"
-        if name in self.pending:
+        if stamp is not None and self.last_stamp is not None and stamp <= self.last_stamp:
+            self.counts["late"] += 1
+            return None, f"{name}: late (stamp {stamp}, last frame {self.last_stamp})"
+        p = self.pending.get(stamp)
+        if p is None:
+            if len(self.pending) >= self.MAX_PENDING:
+                del self.pending[next(iter(self.pending))]
+                self.counts["incomplete"] += 1
+            p = self.pending[stamp] = _Pending(self.layout.new())
+        if name in p.times:
             self.counts["superseded"] += 1  # a field's earlier message never made a frame
-        self.pending[name] = (now, a.reshape(shape).astype(dtype))
-        oldest = min(t for t, _ in self.pending.values())
-        if now - oldest > self.max_skew_s:
-            stale = [k for k, (t, _) in self.pending.items() if now - t > self.max_skew_s]
-            for k in stale:
-                del self.pending[k]
-            self.counts["stale"] += len(stale)
-            return None, f"stale: {', '.join(stale)}"
-        if len(self.pending) < len(self.fields):
-            return None, None
-        frame = {k: v for k, (_, v) in self.pending.items()}
-        self.pending.clear()
+        p.buffers[g][a:b] = v
+        p.times[name] = now
+        why = self._expire(now)  # may name fields of other frames: this one can still finish
+        if len(p.times) < len(self.layout.slots):
+            return None, why
+        del self.pending[stamp]
+        if stamp is not None:
+            self.last_stamp = stamp
+            for s in [s for s in self.pending if s is not None and s < stamp]:
+                del self.pending[s]
+                self.counts["incomplete"] += 1
         self.counts["frames"] += 1
-        return frame, None
+        return Frame(self.layout, p.buffers, stamp), why
+
+    def _expire(self, now: float) -> str | None:
+        stale = []
+        for key, p in list(self.pending.items()):
+            old = [k for k, t in p.times.items() if now - t > self.max_skew_s]
+            for k in old:
+                del p.times[k]
+            stale += old
+            if not p.times:
+                del self.pending[key]
+        if not stale:
+            return None
+        self.counts["stale"] += len(stale)
+        return f"stale: {', '.join(stale)}"
 
 
 def score(bag, interface_path, task_name: str | None = None) -> dict:

@@ -1,0 +1,79 @@
+"""Robot-side φ fast path: frames assembled by step stamp, φ compiled ahead of time for
+one frame's packed buffers, equal to the jitted φ the rollouts and `limen score` use."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from limen.phi import FrameAssembler, FrameLayout, stamp_label, stamp_of
+
+SAMPLES = Path(__file__).resolve().parent.parent / "bags"
+FIELDS = {"qpos": ((3,), np.dtype("float64")), "step": ((), np.dtype("int32")),
+          "grid": ((2, 2), np.dtype("uint8"))}
+
+
+def test_stamped_frames_never_mix_two_steps():
+    f = FrameAssembler(FIELDS, max_skew_s=5.0)
+    # step 10's qpos and step 11's qpos, grid and step arrive interleaved
+    assert f.add("qpos", [1, 1, 1], 0.0, stamp=10) == (None, None)
+    assert f.add("qpos", [2, 2, 2], 0.0, stamp=11) == (None, None)
+    assert f.add("step", [10], 0.0, stamp=10) == (None, None)
+    assert f.add("grid", [1, 2, 3, 4], 0.0, stamp=11) == (None, None)
+    frame, why = f.add("step", [11], 0.0, stamp=11)
+    assert why is None and frame.stamp == 11
+    assert frame["qpos"].tolist() == [2, 2, 2] and int(frame["step"]) == 11
+    assert frame["grid"].tolist() == [[1, 2], [3, 4]] and frame["grid"].dtype == np.uint8
+    assert f.counts["incomplete"] == 1  # step 10 can no longer finish: dropped
+    assert f.add("grid", [0, 0, 0, 0], 0.0, stamp=10)[1].startswith("grid: late")
+    assert f.add("grid", [0, 0, 0, 0], 0.0, stamp=11)[1].startswith("grid: late")
+    assert f.counts["late"] == 2 and f.counts["frames"] == 1 and not f.pending
+
+
+def test_stamped_frames_of_unfinished_steps_are_bounded_and_expire():
+    f = FrameAssembler(FIELDS, max_skew_s=0.5)
+    for s in range(20):  # only qpos ever arrives: at most MAX_PENDING steps wait
+        f.add("qpos", [s, s, s], 0.01 * s, stamp=s)
+    assert len(f.pending) == FrameAssembler.MAX_PENDING
+    assert f.counts["incomplete"] == 20 - FrameAssembler.MAX_PENDING
+    frame, why = f.add("step", [1], 10.0, stamp=99)  # everything else is now stale
+    assert frame is None and why.startswith("stale") and list(f.pending) == [99]
+
+
+def test_stamp_labels_round_trip():
+    assert stamp_of(["grid.0", "grid.1", stamp_label(1_700_000_000_050_000_000)]) == \
+        1_700_000_000_050_000_000
+    assert len(stamp_label(5)) == len(stamp_label(2**62))  # fixed width
+    assert stamp_of(["obs"]) is None and stamp_of([]) is None and stamp_of(["stamp:x"]) is None
+
+
+def test_layout_packs_one_buffer_per_dtype():
+    layout = FrameLayout(FIELDS)
+    assert [d.name for d in layout.dtypes] == ["float64", "int32", "uint8"]
+    raw = {"qpos": np.arange(3.0), "step": np.int32(7), "grid": np.eye(2, dtype=np.uint8)}
+    back = layout.unpack(layout.pack(raw))
+    assert all(np.array_equal(back[k], v) for k, v in raw.items())
+
+
+@pytest.mark.parametrize("name", ["gridworld-easy-c0000", "go1-push-c0000"])
+def test_compiled_phi_equals_the_jitted_phi_on_recorded_states(name):
+    from limen.bags import read_bag
+    from limen.phi import FramePhi, load_interface
+    from limen.task import load_task
+
+    if name.startswith("go1"):
+        pytest.importorskip("mujoco", reason="MuJoCo extra not installed (pip install '.[mujoco]')")
+    sample = SAMPLES / name
+    traj = read_bag(sample / "bag")
+    task = load_task(traj.meta["task"])
+    iface = sample / "policy" / "interface.py"
+    phi = FramePhi(iface, task)
+    observe = load_interface(iface, task)[0]
+    for t in range(0, traj.steps, max(1, traj.steps // 8)):
+        raw = {k: v[t] for k, v in traj.raw.items()}
+        np.testing.assert_array_equal(phi.raw(raw), observe(raw))
+        np.testing.assert_allclose(phi.raw(raw), traj.obs[t], atol=1e-6)
+    assert phi.obs_dim == traj.obs.shape[1]
+    wrong = [b.astype(np.float16) for b in phi.layout.pack(raw)]
+    with pytest.raises(Exception):  # compiled for one frame layout: no silent recompile
+        phi(wrong)
