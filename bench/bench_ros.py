@@ -2,12 +2,15 @@
 p50/p99), the highest frame rate phi sustains without drops, bag write/read throughput.
 
     python bench/bench_ros.py [--frames 300] [--seconds 2]
+    python bench/bench_ros.py --bags-only     # bag figures alone, no ROS build
 
 Builds ros_ws with colcon into a temp dir and starts ``phi`` as ``ros2 run`` would.
 """
 
 import argparse
 import json
+import os
+import platform
 import sys
 import tempfile
 import time
@@ -40,15 +43,24 @@ def bag_throughput(task, base: Path, steps: int) -> dict:
     traj = Trajectory(raw, np.zeros((steps, 98), np.float32), np.zeros(steps, np.int32),
                       np.zeros(steps, np.float32), False, {"candidate": "bench"})
     per_step = len(raw) + 3
+    writes = []  # the first bag of the process pays for imports and type setup
+    for i in range(2):
+        t0 = time.perf_counter()
+        write_bag(base / f"bench_bag{i}", traj, task.name)
+        writes.append(time.perf_counter() - t0)
     t0 = time.perf_counter()
-    write_bag(base / "bench_bag", traj, task.name)
-    w = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    back = read_bag(base / "bench_bag")
+    back = read_bag(base / "bench_bag0")
     r = time.perf_counter() - t0
     assert back.steps == steps
     n = steps * per_step
-    return {"messages": n, "write_msg_per_s": n / w, "read_decode_msg_per_s": n / r}
+    return {"messages": n, "write_msg_per_s": n / writes[0],
+            "write_msg_per_s_second_bag": n / writes[1], "read_decode_msg_per_s": n / r}
+
+
+def machine() -> str:
+    cpu = next((line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo")
+                if line.startswith("model name")), platform.processor())
+    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}"
 
 
 def main():
@@ -57,7 +69,15 @@ def main():
     ap.add_argument("--seconds", type=float, default=2.0)
     ap.add_argument("--rates", default="50,100,200,400,800")
     ap.add_argument("--bag-steps", type=int, default=2000)
+    ap.add_argument("--bags-only", action="store_true", help="only the bag write/read figures")
     args = ap.parse_args()
+    if args.bags_only:
+        from limen.task import load_task
+
+        base = Path(tempfile.mkdtemp(prefix="limen-bench-bags-"))
+        bags = bag_throughput(load_task(TASK), base, args.bag_steps)
+        print(json.dumps({"machine": machine(), "bag": bags}, indent=2))
+        return
 
     import rclpy
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -67,7 +87,7 @@ def main():
 
     task = load_task(TASK)
     base = Path(tempfile.mkdtemp(prefix="limen-bench-ros-"))
-    results = {"bag": bag_throughput(task, base, args.bag_steps)}
+    results = {"machine": machine(), "bag": bag_throughput(task, base, args.bag_steps)}
     env = build_workspace(base)
     domain = 90
     nodes = Nodes(env, domain, base)

@@ -12,9 +12,11 @@ and the reward (:class:`Trajectory`). Per step, on ``/limen/<task>/...`` (``-`` 
 
 Messages of one step are written in that order with the same timestamp
 (``start + t * dt``). A trajectory of T actions has T+1 raw states (the states acted
-in, then the final one): the last stamp carries only the raw fields. Bytes are CDR encoded by ``rosbags`` (``rclpy``'s
-``serialize_message`` adds trailing bytes that other readers reject), and the
-same bytes are what a node publishes live, so a bag and the live stream agree.
+in, then the final one): the last stamp carries only the raw fields. Bytes are CDR
+encoded by :mod:`limen.cdr`, byte for byte as ``rosbags`` encodes them (``rclpy``'s
+``serialize_message`` adds trailing bytes that other readers reject), and the same
+bytes are what a node publishes live, so a bag and the live stream agree. Bags are
+written by ``rosbags``; tests read them with the official ``mcap`` + ``mcap_ros2``.
 A bag's custom metadata names the candidate, task, success, steps and dt.
 """
 
@@ -25,6 +27,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from limen import cdr
 
 JOINT_FIELDS = ("qpos", "qvel")
 
@@ -81,73 +85,45 @@ class Encoder:
     """Turns one step of a trajectory into (topic, msgtype, CDR bytes) triples."""
 
     def __init__(self, task: str, raw_names, joint_names=None):
-        from rosbags.typesys.stores.ros2_jazzy import (
-            builtin_interfaces__msg__Time as Time, sensor_msgs__msg__JointState as JointState,
-            std_msgs__msg__Float32 as Float32, std_msgs__msg__Float32MultiArray as F32A,
-            std_msgs__msg__Float64MultiArray as F64A, std_msgs__msg__Header as Header,
-            std_msgs__msg__Int32MultiArray as I32A, std_msgs__msg__MultiArrayDimension as Dim,
-            std_msgs__msg__MultiArrayLayout as Layout)
-        self.t = dict(Time=Time, JointState=JointState, Float32=Float32, F32A=F32A, F64A=F64A,
-                      Header=Header, I32A=I32A, Dim=Dim, Layout=Layout)
-        self.ts = _typestore()
         self.task = task
-        self.raw_names = list(raw_names)
+        self.raw_names = [n for n in raw_names if n not in JOINT_FIELDS]
         self.joint_names = joint_names
+        self.topics = {n: raw_field_topic(task, n) for n in self.raw_names}
+        self.joints, self.obs, self.action, self.reward = (
+            topic(task, n) for n in ("joint_states", "obs", "action", "reward"))
 
-    def _layout(self, label: str, shape) -> object:
-        t = self.t
-        shape = tuple(shape)  # a scalar has no dims (and one value)
-        strides = np.cumprod((shape[::-1]))[::-1]
-        dims = [t["Dim"](label=label if len(shape) == 1 else f"{label}.{i}", size=int(n),
-                         stride=int(s)) for i, (n, s) in enumerate(zip(shape, strides))]
-        return t["Layout"](dim=dims, data_offset=0)
-
-    def array(self, label: str, value) -> tuple[str, object]:
+    @staticmethod
+    def array(label: str, value) -> tuple[str, bytes]:
+        """A raw field: float64 for float fields, int32 for integer and bool ones."""
         a = np.asarray(value)
-        t = self.t
         if a.dtype.kind == "f":
-            return "std_msgs/msg/Float64MultiArray", t["F64A"](
-                layout=self._layout(label, a.shape), data=a.astype(np.float64).reshape(-1))
-        return "std_msgs/msg/Int32MultiArray", t["I32A"](
-            layout=self._layout(label, a.shape), data=a.astype(np.int32).reshape(-1))
+            return "std_msgs/msg/Float64MultiArray", cdr.multiarray(label, a, np.float64)
+        return "std_msgs/msg/Int32MultiArray", cdr.multiarray(label, a, np.int32)
 
     def step(self, traj: Trajectory, i: int, stamp_ns: int) -> list[tuple[str, str, bytes]]:
         """Step ``i``'s messages; past the last action (the final state) only raw fields."""
-        t, out = self.t, []
+        out = []
         if "qpos" in traj.raw:
-            qpos = np.asarray(traj.raw["qpos"][i], np.float64).reshape(-1)
-            qvel = (np.asarray(traj.raw["qvel"][i], np.float64).reshape(-1)
-                    if "qvel" in traj.raw else np.zeros(0))
+            qpos = np.asarray(traj.raw["qpos"][i]).reshape(-1)
+            qvel = traj.raw["qvel"][i] if "qvel" in traj.raw else np.zeros(0)
             names = self.joint_names or [f"q{j}" for j in range(len(qpos))]
-            header = t["Header"](stamp=t["Time"](sec=stamp_ns // 10**9,
-                                                 nanosec=stamp_ns % 10**9), frame_id="")
-            msg = t["JointState"](header=header, name=list(names), position=qpos,
-                                  velocity=qvel, effort=np.zeros(0))
-            out.append((topic(self.task, "joint_states"), "sensor_msgs/msg/JointState", msg))
+            out.append((self.joints, "sensor_msgs/msg/JointState",
+                        cdr.joint_state(stamp_ns, names, qpos, qvel)))
         for name in self.raw_names:
-            if name in JOINT_FIELDS:
-                continue
-            msgtype, msg = self.array(name, traj.raw[name][i])
-            out.append((raw_field_topic(self.task, name), msgtype, msg))
+            out.append((self.topics[name], *self.array(name, traj.raw[name][i])))
         if i >= traj.steps:
-            return [(tp, mt, bytes(self.ts.serialize_cdr(m, mt))) for tp, mt, m in out]
-        obs = np.asarray(traj.obs[i], np.float32)
-        out.append((topic(self.task, "obs"), "std_msgs/msg/Float32MultiArray",
-                    t["F32A"](layout=self._layout("obs", obs.shape), data=obs)))
-        act = np.asarray(traj.action[i], np.float32).reshape(-1)
-        out.append((topic(self.task, "action"), "std_msgs/msg/Float32MultiArray",
-                    t["F32A"](layout=self._layout("action", act.shape), data=act)))
-        out.append((topic(self.task, "reward"), "std_msgs/msg/Float32",
-                    t["Float32"](data=float(traj.reward[i]))))
-        return [(tp, mt, bytes(self.ts.serialize_cdr(m, mt))) for tp, mt, m in out]
+            return out
+        f32a = "std_msgs/msg/Float32MultiArray"
+        out.append((self.obs, f32a, cdr.multiarray("obs", traj.obs[i], np.float32)))
+        act = np.asarray(traj.action[i]).reshape(-1)
+        out.append((self.action, f32a, cdr.multiarray("action", act, np.float32)))
+        out.append((self.reward, "std_msgs/msg/Float32", cdr.float32(float(traj.reward[i]))))
+        return out
 
 
 def encode_obs(obs) -> bytes:
     """One observation vector as Float32MultiArray CDR (what ``phi`` publishes)."""
-    enc = Encoder("x", [])
-    obs = np.asarray(obs, np.float32).reshape(-1)
-    msg = enc.t["F32A"](layout=enc._layout("obs", obs.shape), data=obs)
-    return bytes(enc.ts.serialize_cdr(msg, "std_msgs/msg/Float32MultiArray"))
+    return cdr.multiarray("obs", np.asarray(obs).reshape(-1), np.float32)
 
 
 def write_bag(path, traj: Trajectory, task: str, dt: float = 0.05, start_ns: int = 0,
@@ -156,7 +132,7 @@ def write_bag(path, traj: Trajectory, task: str, dt: float = 0.05, start_ns: int
     from rosbags.rosbag2 import StoragePlugin, Writer
 
     path = Path(path)
-    enc = Encoder(task, traj.raw.keys(), joint_names)
+    enc, ts = Encoder(task, traj.raw.keys(), joint_names), _typestore()
     start_ns = start_ns or 1_700_000_000 * 10**9
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
         meta = {"task": task, "steps": str(traj.steps), "success": str(bool(traj.success)).lower(),
@@ -170,7 +146,7 @@ def write_bag(path, traj: Trajectory, task: str, dt: float = 0.05, start_ns: int
             stamp = start_ns + int(round(i * dt * 1e9))
             for tp, mt, data in enc.step(traj, i, stamp):
                 if tp not in conns:
-                    conns[tp] = w.add_connection(tp, mt, typestore=enc.ts)
+                    conns[tp] = w.add_connection(tp, mt, typestore=ts)
                 w.write(conns[tp], stamp, data)
     return path
 
