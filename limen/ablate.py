@@ -171,7 +171,9 @@ class Ablation:
                     evo.emit = on_event_for(config, evo.s)
                 if mutator_for is not None:
                     evo.mutator = mutator_for(config)
-                shared = shared or _KeepOpen(evo.new_worker())  # one process, warm caches
+                # one process, warm caches; on a GPU it allocates as it goes, so the
+                # next configuration's parallel workers still get their shares
+                shared = shared or _KeepOpen(evo.new_worker(_shared_env(evo.s.devices)))
                 evo.worker = shared
                 self.share_default(config, evo)
                 evo.run()
@@ -185,6 +187,12 @@ class Ablation:
             if shared is not None:
                 shared.worker.close()
         return self.write_table(rows)
+
+
+def _shared_env(devices) -> dict | None:
+    if not devices:
+        return None
+    return {"CUDA_VISIBLE_DEVICES": str(devices[0]), "XLA_PYTHON_CLIENT_PREALLOCATE": "false"}
 
 
 class _KeepOpen:

@@ -318,6 +318,7 @@ def cmd_ablate(args) -> int:
                                 max_cost=args.max_cost, llm=_llm_settings(args),
                                 prompts=args.prompts, prices=args.prices, workers=args.workers,
                                 devices=[d for d in (args.devices or "").split(",") if d],
+                                workers_per_device=args.workers_per_device,
                                 fitness=args.fitness)
             ablation = Ablation(args.out, settings, args.configs.split(","), args.iid,
                                 args.retrain_seeds)
@@ -466,6 +467,8 @@ def main(argv=None) -> int:
     a.add_argument("--memory-mb", type=int, default=8192, help="memory limit per candidate")
     a.add_argument("--workers", type=int, default=1)
     a.add_argument("--devices", default=None, metavar="0,1,...")
+    a.add_argument("--workers-per-device", type=int, default=None, metavar="K",
+                   help="with --devices: K workers share each GPU (default: the task's)")
     a.add_argument("--fitness", default="final", choices=("final", "robust"))
     a.add_argument("--max-cost", type=float, default=None, metavar="USD",
                    help="per configuration's run")
