@@ -8,14 +8,15 @@ import sys
 from pathlib import Path
 
 BUDGET_FLAGS = ("cascade_steps", "full_steps", "cascade_threshold", "seeds", "num_envs",
-                "num_steps", "eval_episodes", "chunks")
+                "num_steps", "eval_episodes", "chunks", "cascade_metric")
+_BUDGET_KIND = {"cascade_threshold": float, "cascade_metric": str}
 
 
 def _add_budget_flags(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("budget (defaults: the task's own)")
     for name in BUDGET_FLAGS:
-        kind = float if name == "cascade_threshold" else int
-        g.add_argument("--" + name.replace("_", "-"), type=kind, default=None)
+        g.add_argument("--" + name.replace("_", "-"), type=_BUDGET_KIND.get(name, int),
+                       default=None)
 
 
 def _add_ppo_flag(p: argparse.ArgumentParser) -> None:
@@ -26,6 +27,11 @@ def _add_ppo_flag(p: argparse.ArgumentParser) -> None:
 
 
 def _budget_overrides(args) -> dict:
+    from limen.task import CASCADE_METRICS
+
+    metric = getattr(args, "cascade_metric", None)
+    if metric is not None and metric not in CASCADE_METRICS:
+        raise ValueError(f"--cascade-metric {metric!r}: one of {', '.join(CASCADE_METRICS)}")
     return {k: getattr(args, k) for k in BUDGET_FLAGS if getattr(args, k) is not None}
 
 
@@ -86,11 +92,12 @@ def cmd_evolve(args) -> int:
             iterations = args.iid
         try:
             ppo, preset_budget = _trainer_preset(args.task, args.ppo)
+            overrides = _budget_overrides(args)
         except ValueError as e:
             console.print(f"[red]error:[/] {e}")
             return 2
         settings = Settings(task=args.task, mutator=args.mutator, iterations=iterations,
-                            seed=args.seed, budget={**preset_budget, **_budget_overrides(args)},
+                            seed=args.seed, budget={**preset_budget, **overrides},
                             ppo=ppo,
                             seconds=args.seconds, memory_mb=args.memory_mb,
                             evolve=args.evolve, iid=args.iid is not None,
@@ -210,9 +217,13 @@ def cmd_eval(args) -> int:
     if not path.is_file():
         print(f"error: interface file not found: {path}", file=sys.stderr)
         return 2
+    try:
+        overrides, seed = {**preset_budget, **_budget_overrides(args)}, args.seed
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     text = path.read_text()
     reward = Path(args.reward).read_text() if args.reward else text
-    overrides, seed = {**preset_budget, **_budget_overrides(args)}, args.seed
     budget = task.budget._replace(**overrides)
     if args.longer is not None:
         if args.longer <= 0:
@@ -375,7 +386,7 @@ def cmd_tasks(args) -> int:
         b = t.budget
         print(f"{name:20s} {t.description.splitlines()[0]}\n{'':20s} budget: cascade "
               f"{b.cascade_steps:,} / full {b.full_steps:,} steps x {b.seeds} seeds, "
-              f"threshold {b.cascade_threshold}")
+              f"threshold {b.cascade_metric} {b.cascade_threshold}")
     return 0
 
 

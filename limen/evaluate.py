@@ -58,6 +58,11 @@ def _transitions(task: Task):
     return _TRANSITIONS[id(task)][1]
 
 
+def _gate(point: dict, budget: Budget) -> float:
+    """The seed mean of the eval curve the cascade reads at its checkpoint."""
+    return float(np.mean(point[budget.cascade_metric]))
+
+
 def evaluate_interface(task: Task, interface: Interface, budget: Budget | None = None,
                        cfg: PPOConfig | None = None, seed: int = 0, progress=None,
                        policy_dir=None) -> dict:
@@ -78,6 +83,8 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
     say(stage="check")
     stage = "check"
     try:
+        if (why := budget.gate_error()) is not None:
+            raise ValueError(why)
         trans = _transitions(task)
         checked = trace_interface(interface, task.constants, lambda: trans)
         out.update(obs_dim=checked.obs_dim, reward_nodes=checked.reward_nodes)
@@ -122,7 +129,7 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
             out["curves"].append(m)
             per_seed = np.asarray(m["eval_success"])
             if chunk + 1 == trainer.cascade_chunks and trainer.cascade_chunks < trainer.chunks:
-                if per_seed.mean() < budget.cascade_threshold:
+                if _gate(m, budget) < budget.cascade_threshold:
                     out.update(stage="cascade", ok=True, fitness=float(per_seed.mean()),
                                per_seed=per_seed.tolist(), passed_cascade=False)
                     break

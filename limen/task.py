@@ -16,6 +16,9 @@ from pathlib import Path
 from typing import Any, Callable, NamedTuple
 
 
+CASCADE_METRICS = ("eval_success", "eval_length")  # the curves both trainers measure
+
+
 class Budget(NamedTuple):
     """Training budget of one candidate. Steps are environment steps per seed."""
 
@@ -27,6 +30,16 @@ class Budget(NamedTuple):
     num_steps: int = 16  # rollout length per PPO update
     eval_episodes: int = 128  # per seed, measured after every chunk
     chunks: int = 8  # learning-curve points over the full budget
+    # which eval curve the cascade gate compares with cascade_threshold (seed mean):
+    # success, or one that rises earlier, such as episode length where surviving wins
+    cascade_metric: str = "eval_success"
+
+    def gate_error(self) -> str | None:
+        """Why this budget's cascade cannot be read, or None."""
+        if self.cascade_metric not in CASCADE_METRICS:
+            return (f"cascade_metric {self.cascade_metric!r} is not an eval curve: "
+                    f"{', '.join(CASCADE_METRICS)}")
+        return None
 
     def longer(self, factor: float) -> "Budget":
         """The same run ``factor`` times as long: checkpoints as dense, no cascade cut."""

@@ -28,6 +28,13 @@ def test_eval_missing_file_and_unknown_task(tmp_path):
     f.write_text(BAD)
     r = limen("eval", "--task", "no-such-task", "--interface", str(f))
     assert r.returncode == 2 and "gridworld-easy" in r.stderr
+    r = limen("eval", "--task", "gridworld-easy", "--interface", str(f),
+              "--cascade-metric", "train_return")
+    assert r.returncode == 2 and "--cascade-metric 'train_return'" in r.stderr
+    r = limen("evolve", "--task", "gridworld-easy", "--out", str(tmp_path / "run"),
+              "--cascade-metric", "eval_lenght")
+    assert r.returncode == 2 and "eval_success, eval_length" in r.stdout + r.stderr
+    assert not (tmp_path / "run").exists()
 
 
 def test_eval_trains_and_scores_an_exported_interface(tmp_path, easy):

@@ -29,3 +29,15 @@ def test_default_interface_learns_easy_within_its_budget(easy):
     assert r["ok"] and r["stage"] == "full"
     assert r["steps_per_seed"] >= 1_000_000
     assert r["fitness"] >= 0.9, r["curves"][-1]
+
+
+def test_the_cascade_can_gate_on_episode_length(easy):
+    # Success 1.01 is out of reach, so only a gate that reads eval_length passes it.
+    budget = easy.budget._replace(**{**TINY, "cascade_threshold": 1.0,
+                                     "cascade_metric": "eval_length"})
+    r = evaluate_interface(easy, Interface(easy.default_observation, easy.default_reward), budget)
+    assert r["ok"] and r["stage"] == "full" and r["passed_cascade"] is True, r.get("error")
+    assert np.mean(r["curves"][0]["eval_length"]) >= 1.0
+    bad = evaluate_interface(easy, Interface(easy.default_observation, easy.default_reward),
+                             budget._replace(cascade_metric="train_return"))
+    assert not bad["ok"] and "eval_success, eval_length" in bad["error"]
