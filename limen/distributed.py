@@ -13,6 +13,16 @@ state machine, its timeouts and the dedupe are tested here without ROS.
     workers -> dispatcher   {"type": "claim", "job": id, "node": name}
                             {"type": "heartbeat", "job": id, "node": name}
                             {"type": "result", "job": id, "node": name, "result": {...}}
+
+Trust: a claimant's identity is the ``node`` name its messages carry (a sim's ``name``
+parameter, ``/i`` per worker slot). The dispatcher binds each grant to that name and
+accepts a heartbeat only from the job's holder and a result only from a node the job
+was granted to (a revoked holder may still finish it); anything else (a job never
+granted, another node's job, a field of the wrong type) is counted in ``forged`` and
+dropped. ROS 2 authenticates nothing (grants, with the names, are published for all to
+read), so this is a consistency check against mistakes, stale messages and naive
+forgeries, not cryptographic trust: anyone on the domain can send a result under the
+holder's name. For that, run the domain with SROS 2 (DDS security) access control.
 """
 
 from __future__ import annotations
@@ -45,6 +55,8 @@ class Dispatcher:
         self.jobs: dict[str, Job] = {}
         self.duplicates = 0  # results for a job already done (ignored)
         self.reassigned = 0
+        self.forged = 0  # messages that match no grant (dropped); see the module's doc
+        self.last_forged: str | None = None  # why the last one was dropped
 
     def offer(self, job_id: str, payload: dict) -> dict:
         if job_id in self.jobs:
@@ -58,6 +70,9 @@ class Dispatcher:
     def claim(self, msg: dict) -> dict | None:
         """Every claim is answered: a grant naming the holder (the claimant, if it was
         first), or ``done``; an unknown job (from an older run) gets no answer."""
+        if not (isinstance(msg.get("job"), str) and isinstance(msg.get("node"), str)):
+            self._forged(msg, "a claim needs a job and a node name")
+            return None
         job = self.jobs.get(msg["job"])
         if job is None:
             return None
@@ -70,18 +85,44 @@ class Dispatcher:
         job.holders.append(msg["node"])
         return {"type": "grant", "job": job.id, "node": job.holder}
 
-    def heartbeat(self, msg: dict) -> None:
-        job = self.jobs.get(msg["job"])
-        if job is not None and job.holder == msg["node"]:
-            job.last_beat = self.clock()
+    def _forged(self, msg: dict, why: str) -> None:
+        self.forged += 1
+        self.last_forged = (f"{msg.get('type')} for {msg.get('job')!r} from "
+                            f"{msg.get('node')!r}: {why}")
+
+    def _granted(self, msg: dict) -> Job | None:
+        """The job ``msg`` names if it was ever granted to the node ``msg`` names; else
+        None, and the message is counted as forged."""
+        job_id, node = msg.get("job"), msg.get("node")
+        job = self.jobs.get(job_id) if isinstance(job_id, str) else None
+        if job is None or not job.holders:
+            self._forged(msg, "no such job was granted")
+        elif not isinstance(node, str) or node not in job.holders:
+            self._forged(msg, f"granted to {', '.join(job.holders)}")
+        else:
+            return job
+        return None
+
+    def heartbeat(self, msg: dict) -> bool:
+        """True when it renews the holder's grant. A former holder's beat (revoked, maybe
+        still at work) is ignored; one from a node never granted the job is forged."""
+        job = self._granted(msg)
+        if job is None or job.holder != msg["node"]:
+            return False
+        job.last_beat = self.clock()
+        return True
 
     def result(self, msg: dict) -> bool:
-        """True for the first result of a job (from any node that held it); False after."""
-        job = self.jobs.get(msg["job"])
-        if job is None or job.done:
+        """True for the first result of a job from a node it was granted to; False for a
+        later one (a duplicate) or a forged one."""
+        job = self._granted(msg)
+        if job is None:
+            return False
+        if job.done:
             self.duplicates += 1
             return False
-        if msg.get("node") not in job.holders:  # never granted to it: not ours to accept
+        if not isinstance(msg.get("result"), dict):
+            self._forged(msg, "the result is not an object")
             return False
         job.done, job.holder = True, None
         return True
@@ -236,7 +277,8 @@ class DistributedEvolution:
             self.rollout_result = {**msg["result"], "node": msg["node"]}
             return True
         record = self.pending.pop(job)
-        result = dict(msg["result"])
+        # A sim reports how the candidate did, never what the candidate was.
+        result = {k: v for k, v in msg["result"].items() if k not in record}
         result["seconds"] = time.time() - self.started.pop(job)
         result["evaluated_by"] = msg["node"]
         self.evo._finish(record, result)
@@ -255,4 +297,5 @@ class DistributedEvolution:
                 "pending": sorted(self.pending), "stats": self.evo.archive.stats(),
                 "best": best and {"id": best["id"], "fitness": best["fitness"]},
                 "reassigned": self.dispatcher.reassigned, "duplicates": self.dispatcher.duplicates,
+                "forged": self.dispatcher.forged, "last_forged": self.dispatcher.last_forged,
                 "rollout": self.rollout_result, "finished": self.finished}

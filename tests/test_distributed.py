@@ -1,5 +1,6 @@
 """The claim/grant/heartbeat protocol: each job evaluated once, reassigned when its holder
-goes silent, duplicates ignored. Plain Python, no ROS."""
+goes silent, duplicates ignored, forged results and heartbeats counted and dropped.
+Plain Python, no ROS."""
 
 import numpy as np
 
@@ -66,6 +67,7 @@ def test_silent_holder_is_reassigned_and_late_results_are_ignored():
     assert not d.result({"type": "result", "job": "c0", "node": "b", "result": {}})
     assert d.duplicates == 2
     assert not d.result({"type": "result", "job": "c9", "node": "b", "result": {}})
+    assert d.duplicates == 2 and d.forged == 1  # c9 was never granted to anyone
     assert d.claim({"type": "claim", "job": "c0", "node": "a"}) == {"type": "done", "job": "c0"}
 
 
@@ -74,6 +76,86 @@ def test_result_from_a_node_never_granted_is_refused():
     d.offer("c0", {})
     assert not d.result({"type": "result", "job": "c0", "node": "x", "result": {}})
     assert d.open() == ["c0"]
+
+
+def test_forged_results_and_heartbeats_are_counted_and_dropped():
+    clock = Clock()
+    d = Dispatcher(timeout_s=5, reoffer_s=100, clock=clock)
+    a, b = Claimant("a"), Claimant("b")
+    offers = [d.offer(j, {}) for j in ("c0", "c1", "c2")]
+    started = dict(route(d, [a, b], offers))
+    held_by_a = started["a"]
+    held_by_b = started["b"]
+    (ungranted,) = {"c0", "c1", "c2"} - {held_by_a, held_by_b}
+    forged = [{"job": held_by_a, "node": "b"},  # another node's job
+              {"job": ungranted, "node": "a"},  # offered, never granted
+              {"job": "c9", "node": "a"},  # never offered
+              {"job": ["c0"], "node": "a"}, {"job": held_by_a, "node": None}, {"job": held_by_a}]
+    for n, m in enumerate(forged, 1):
+        assert not d.result({"type": "result", "result": {"ok": True, "fitness": 1.0}, **m})
+        assert d.forged == n
+    assert d.last_forged.endswith(": granted to a")
+    assert sorted(d.open()) == ["c0", "c1", "c2"] and d.jobs[held_by_a].holder == "a"
+    assert d.claim({"type": "claim", "job": held_by_a, "node": ["a"]}) is None
+    assert d.forged == len(forged) + 1
+    # b beats for a's job while a is silent: not a's beat, so a's grant still lapses
+    for t in range(1, 7):
+        clock.t = t
+        assert not d.heartbeat({"type": "heartbeat", "job": held_by_a, "node": "b"})
+        assert d.heartbeat({"type": "heartbeat", "job": held_by_b, "node": "b"})
+    assert d.forged == len(forged) + 7
+    assert [(m["type"], m["job"]) for m in d.tick()] == [("revoke", held_by_a),
+                                                          ("offer", held_by_a)]
+    # a's late beat (it was granted the job: no forgery) renews nothing
+    assert not d.heartbeat({"type": "heartbeat", "job": held_by_a, "node": "a"})
+    assert d.forged == len(forged) + 7
+    assert not d.result({"type": "result", "job": held_by_b, "node": "b", "result": "1.0"})
+    assert d.forged == len(forged) + 8 and held_by_b in d.open()
+    assert d.result({"type": "result", "job": held_by_a, "node": "a", "result": {}})
+
+
+def test_a_forged_result_leaves_the_run_directory_unchanged(tmp_path):
+    """Three candidates offered by the evolution driver, two granted; results forged for
+    them reach neither candidates.jsonl nor the archive; the holder's own result does."""
+    from limen.distributed import DistributedEvolution
+    from limen.evolve import Evolution, Settings
+    from limen.store import RunStore
+
+    store = RunStore(tmp_path / "run")
+    evo = Evolution(Settings(task="gridworld-easy", mutator="offline", iterations=2), store)
+    driver = DistributedEvolution(evo, Dispatcher(clock=Clock()), parallel=3, rollout=False)
+    driver.start()
+    offers = [m for m in driver.pump() if m["type"] == "offer"]
+    assert len(offers) == 3
+    started = dict(route(driver.dispatcher, [Claimant("sim-a"), Claimant("sim-b")], offers))
+    held_by_a = started["sim-a"]
+    (ungranted,) = {m["job"] for m in offers} - set(started.values())
+
+    def files():
+        return {p.relative_to(store.root): p.read_bytes() for p in store.root.rglob("*")
+                if p.is_file()}
+
+    before = files()
+    elite = {"ok": True, "stage": "full", "fitness": 1.0, "per_seed": [1.0], "obs_dim": 3}
+    for job, node in [(held_by_a, "sim-b"), (held_by_a, "sim-x"), (ungranted, "sim-a"),
+                      ("c0099", "sim-a")]:
+        assert not driver.on_result({"type": "result", "job": job, "node": node,
+                                     "result": elite})
+    assert files() == before and store.log.read_bytes() == b""
+    assert evo.records == [] and evo.best() is None
+    assert not (store.root / "best_interface.py").exists()
+    status = driver.status()
+    assert status["forged"] == 4 and status["pending"] == sorted(m["job"] for m in offers)
+    # The holder's own result: what sim_node sends when a job raised; a result naming
+    # other code does not rewrite the record's.
+    proposed = driver.pending[held_by_a]["observation"]
+    assert driver.on_result({"type": "result", "job": held_by_a, "node": "sim-a", "result": {
+        "ok": False, "stage": "sim", "error": "RuntimeError: x", "failure": "error",
+        "observation": "def get_observation(state):\n    return 0\n"}})
+    (line,) = store.load()
+    assert line["id"] == held_by_a and line["evaluated_by"] == "sim-a"
+    assert line["observation"] == proposed and line["stage"] == "sim"
+    assert driver.status()["forged"] == 4
 
 
 def test_unclaimed_offers_are_repeated_for_late_workers():
