@@ -18,6 +18,22 @@ BUDGET_INT = ("cascade_steps", "full_steps", "seeds", "num_envs", "num_steps", "
               "chunks")
 
 
+def trainer(task: str, ppo: str) -> tuple[dict, dict]:
+    """The ``ppo`` parameter as (PPO, budget) overrides: ``ours`` (LIMEN's trainer), a
+    preset of the task as ``limen evolve --ppo`` (``paper``), or a JSON object of PPOConfig
+    overrides on ours. ValueError when it is none of these."""
+    if ppo.lstrip().startswith("{"):
+        overrides = json.loads(ppo)
+        if not isinstance(overrides, dict):
+            raise ValueError(f"ppo: {ppo!r} is not a JSON object")
+        return overrides, {}
+    if ppo == "ours":
+        return {}, {}
+    from limen.ppo import preset_overrides
+    from limen.task import load_task
+    return preset_overrides(load_task(task), ppo)
+
+
 class Evolve(Node):
     def __init__(self):
         super().__init__("limen_evolve")
@@ -32,7 +48,7 @@ class Evolve(Node):
             ("task", "gridworld-easy"), ("iterations", 10), ("mutator", "offline"), ("seed", 0),
             ("out", ""), ("resume", False), ("parallel", 2), ("timeout_s", 10.0),
             ("reoffer_s", 2.0), ("seconds", 900.0), ("memory_mb", 8192), ("rollout", True),
-            ("ppo", "{}"), ("cascade_threshold", -1.0), *[(k, -1) for k in BUDGET_INT],
+            ("ppo", "ours"), ("cascade_threshold", -1.0), *[(k, -1) for k in BUDGET_INT],
             # LLM mutation, as the CLI's flags (the key comes from the environment)
             ("evolve", "joint"), ("iid", 0), ("max_cost", -1.0), ("model", ""),
             ("base_url", ""), ("save_policies", False)]}
@@ -42,16 +58,24 @@ class Evolve(Node):
         store = RunStore(p["out"])
         if store.exists() and not p["resume"]:
             raise SystemExit(f"evolve: {p['out']} already holds a run: set -p resume:=true")
+        task = store.settings()["task"] if store.exists() else p["task"]
+        try:
+            ppo, preset_budget = trainer(task, p["ppo"])
+        except ValueError as e:  # a preset the task lacks, bad JSON: say so, start nothing
+            raise SystemExit(f"evolve: ppo:={p['ppo']}: {e}") from None
         if store.exists():
             saved = store.settings()
             saved.pop("created", None)
             settings = Settings(**saved)
             settings.iterations = p["iterations"]
+            if p["ppo"] != "ours" and ppo != settings.ppo:
+                raise SystemExit(f"evolve: ppo:={p['ppo']}: a resumed run keeps the trainer "
+                                 f"it started with ({settings.ppo or 'ours'})")
         else:
             llm = {k: p[k] for k in ("model", "base_url") if p[k]}
             settings = Settings(task=p["task"], mutator=p["mutator"],
                                 iterations=p["iid"] or p["iterations"], seed=p["seed"],
-                                budget=budget, ppo=json.loads(p["ppo"]), seconds=p["seconds"],
+                                budget={**preset_budget, **budget}, ppo=ppo, seconds=p["seconds"],
                                 memory_mb=p["memory_mb"], evolve=p["evolve"],
                                 iid=p["iid"] > 0, llm=llm,
                                 max_cost=p["max_cost"] if p["max_cost"] >= 0 else None,
