@@ -1,51 +1,84 @@
-"""Run untrusted work in a child process under a wall-clock and a memory limit.
+"""Run untrusted work in a child process under wall-clock, memory and process limits.
 
 A :class:`Worker` keeps one child alive across jobs (JAX imports once), watches
-its resident memory and elapsed time from the parent, and kills it with SIGKILL
-when either limit is passed. A job that hangs, runs out of memory, segfaults or
-raises comes back as an :class:`Outcome` with ``ok=False``; the caller goes on.
-The next job starts a fresh child.
+its resident memory, elapsed time and process count from the parent, and kills it
+(and everything it started) with SIGKILL when a limit is passed. A job that hangs,
+runs out of memory, forks too much, segfaults or raises comes back as an
+:class:`Outcome` with ``ok=False``; the caller goes on. The next job starts a fresh child.
+
+The child starts clean (:mod:`limen.isolation`): an allowlisted environment (never a
+key, token, password or proxy), no file descriptors but its socket and its log, and a
+network namespace of its own where the kernel allows one (``Worker.isolation`` says).
 """
 
 from __future__ import annotations
 
+import atexit
 import importlib
-import multiprocessing as mp
 import os
 import signal
+import socket
+import subprocess
+import sys
 import tempfile
 import time
 import traceback
+import weakref
 from dataclasses import dataclass
+from multiprocessing.connection import Connection
 from typing import Any, Callable, NamedTuple
+
+from limen import isolation
 
 
 class Limits(NamedTuple):
     seconds: float = 900.0
     memory_mb: int = 8192
+    processes: int = 64  # the worker and all it starts (XLA's GPU compiler may run ptxas)
+    tasks: int = 8192  # threads + processes: a kernel cap, only where it binds the worker alone
+    network: bool = False  # True keeps the host's network (no namespace of its own)
 
 
 @dataclass
 class Outcome:
     ok: bool
     value: Any = None
-    kind: str = ""  # "", "error", "timeout", "memory", "crash"
+    kind: str = ""  # "", "error", "timeout", "memory", "processes", "crash"
     error: str = ""
     trace: str = ""
     seconds: float = 0.0
 
 
-def _child_main(conn, log_path: str, env: dict | None = None) -> None:
+# Reads its setup from the socket before importing anything else: namespaces need one thread.
+_BOOT = ("import sys\n"
+         "from multiprocessing.connection import Connection\n"
+         "conn = Connection(int(sys.argv[1]))\n"
+         "setup = conn.recv()\n"
+         "sys.path[:] = setup['sys_path']\n"
+         "from limen.sandbox import _child_main\n"
+         "_child_main(conn, setup)\n")
+
+
+def _isolate(setup: dict) -> dict:
+    if setup["network"]:
+        net = "host network (Limits.network=True)"
+    else:
+        why = isolation.leave_network()
+        net = "none: own network namespace" if not why else f"host network: {why}"
+    own_userns = net.startswith("none") and os.geteuid() != 0
+    isolation.become_subreaper()
+    return {"network": net, "tasks": isolation.cap_tasks(setup["tasks"], own_userns)}
+
+
+def _child_main(conn, setup: dict) -> None:
     import faulthandler
     import resource
 
-    os.environ.update(env or {})  # before any job imports JAX: e.g. CUDA_VISIBLE_DEVICES
-    log = open(log_path, "a", buffering=1)
-    os.dup2(log.fileno(), 1)
-    os.dup2(log.fileno(), 2)
-    faulthandler.enable(log)
+    info = _isolate(setup)
+    faulthandler.enable()  # stderr is the log
     resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
     resource.setrlimit(resource.RLIMIT_FSIZE, (64 << 20, 64 << 20))
+    conn.send(("ready", info))
     while True:
         try:
             job = conn.recv()
@@ -61,6 +94,16 @@ def _child_main(conn, log_path: str, env: dict | None = None) -> None:
             conn.send(("result", value))
         except BaseException as e:  # the job's failure is data for the parent
             conn.send(("error", f"{type(e).__name__}: {e}", traceback.format_exc()[-4000:]))
+        _reap()
+
+
+def _reap() -> None:
+    """Collect orphans a job left to the worker (it is their subreaper)."""
+    try:
+        while os.waitpid(-1, os.WNOHANG)[0]:
+            pass
+    except ChildProcessError:
+        pass
 
 
 def _rss_mb(pid: int) -> float:
@@ -74,6 +117,18 @@ def _rss_mb(pid: int) -> float:
     return 0.0
 
 
+def _exit_code(pid: int) -> int | None:
+    """The child's exit status (minus the signal that killed it), None while it runs. It is
+    not reaped, so its pid cannot be reused before :meth:`Worker._kill` walks its tree."""
+    try:
+        info = os.waitid(os.P_PID, pid, os.WEXITED | os.WNOHANG | os.WNOWAIT)
+    except ChildProcessError:
+        return 0
+    if info is None:
+        return None
+    return info.si_status if info.si_code == os.CLD_EXITED else -info.si_status
+
+
 def _tail(path: str, n: int = 3000) -> str:
     try:
         with open(path, errors="replace") as f:
@@ -82,49 +137,72 @@ def _tail(path: str, n: int = 3000) -> str:
         return ""
 
 
+_LIVE: "weakref.WeakSet[Worker]" = weakref.WeakSet()
+atexit.register(lambda: [w._kill() for w in list(_LIVE)])  # as daemonic children were
+
+
 class Worker:
-    """One sandboxed child process that runs jobs given as ``"module:function"``."""
+    """One sandboxed child process that runs jobs given as ``"module:function"``.
+    ``env`` is added to the child's scrubbed environment; a secret-like name in it is
+    refused with ValueError. ``isolation`` tells, once a child has started, what it got."""
 
     def __init__(self, limits: Limits = Limits(), max_jobs: int = 25, poll_s: float = 0.05,
                  env: dict | None = None):
         self.limits = limits
         self.env = dict(env or {})  # extra environment of the child (its GPU, threads)
+        isolation.child_env({}, self.env)  # refuses a secret now, not at the first job
         self.max_jobs = max_jobs
         self.poll_s = poll_s
+        self.isolation: dict = {}
         self._proc = None
         self._conn = None
         self._jobs = 0
         self._log = None
 
     def _start(self) -> None:
-        ctx = mp.get_context("spawn")
-        parent, child = ctx.Pipe()
+        ours, theirs = socket.socketpair()
         fd, self._log = tempfile.mkstemp(prefix="limen-worker-", suffix=".log")
-        os.close(fd)
-        self._proc = ctx.Process(target=_child_main, args=(child, self._log, self.env),
-                                 daemon=True)
-        self._proc.start()
-        child.close()
-        self._conn = parent
+        env = isolation.child_env(os.environ, self.env)
+        try:
+            self._proc = subprocess.Popen(
+                [sys.executable, "-c", _BOOT, str(theirs.fileno())], env=env, close_fds=True,
+                pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL, stdout=fd, stderr=fd)
+        finally:
+            os.close(fd)
+            theirs.close()
+        self._conn = Connection(ours.detach())
+        self._conn.send({"sys_path": list(sys.path), "network": self.limits.network,
+                         "tasks": self.limits.tasks})
         self._jobs = 0
+        _LIVE.add(self)
+
+    def _alive(self) -> bool:
+        return self._proc is not None and _exit_code(self._proc.pid) is None
 
     def _kill(self) -> None:
-        if self._proc is not None and self._proc.is_alive():
-            os.kill(self._proc.pid, signal.SIGKILL)
         if self._proc is not None:
-            self._proc.join(5)
+            isolation.kill_tree(self._proc.pid)  # its pid stays ours until it is reaped
+            try:
+                self._proc.wait(5)
+            except subprocess.TimeoutExpired:
+                pass
         if self._conn is not None:
             self._conn.close()
         self._proc = self._conn = None
 
     def close(self) -> None:
-        if self._proc is not None and self._proc.is_alive():
+        if self._alive():
+            # Orphans of a job are the worker's (its subreaper) only while it lives.
+            isolation.kill_tree(self._proc.pid, below_only=True)
             try:
                 self._conn.send(None)
-                self._proc.join(2)
+                deadline = time.monotonic() + 2
+                while time.monotonic() < deadline and self._alive():
+                    time.sleep(0.01)
             except (BrokenPipeError, OSError):
                 pass
         self._kill()
+        _LIVE.discard(self)
         if self._log:
             try:
                 os.unlink(self._log)
@@ -141,13 +219,13 @@ class Worker:
     def run(self, target: str, kwargs: dict, on_progress: Callable | None = None,
             limits: Limits | None = None) -> Outcome:
         limits = limits or self.limits
-        if self._proc is None or not self._proc.is_alive() or self._jobs >= self.max_jobs:
+        if not self._alive() or self._jobs >= self.max_jobs:
             self.close()
             self._start()
         self._jobs += 1
         t0 = time.monotonic()
         self._conn.send((target, kwargs))
-        peak = 0.0
+        peak, walked = 0.0, t0
         while True:
             elapsed = time.monotonic() - t0
             try:
@@ -159,6 +237,9 @@ class Worker:
                     msg = self._conn.recv()
                 except (EOFError, OSError):
                     msg = None
+                if msg is not None and msg[0] == "ready":
+                    self.isolation = msg[1]
+                    continue
                 if msg is not None and msg[0] == "progress":
                     if on_progress:
                         on_progress(**msg[1])
@@ -168,14 +249,22 @@ class Worker:
                 if msg is not None and msg[0] == "error":
                     return Outcome(False, kind="error", error=msg[1], trace=msg[2],
                                    seconds=elapsed)
-            if not self._proc.is_alive():
-                code = self._proc.exitcode
+            code = _exit_code(self._proc.pid)
+            if code is not None:
                 self._kill()
-                why = (f"killed by signal {-code} ({signal.Signals(-code).name})" if code and code < 0
-                       else f"exited with status {code}")
+                why = (f"killed by signal {-code} ({signal.Signals(-code).name})"
+                       if code and code < 0 else f"exited with status {code}")
                 return Outcome(False, kind="crash", error=f"the worker process {why}",
                                trace=_tail(self._log)[-3000:] if self._log else "",
                                seconds=elapsed)
+            every_thread = time.monotonic() - walked >= 1.0  # children of XLA's threads too
+            walked = time.monotonic() if every_thread else walked
+            processes = 1 + len(isolation.descendants(self._proc.pid, every_thread))
+            if processes > limits.processes:
+                self._kill()
+                return Outcome(False, kind="processes", seconds=elapsed,
+                               error=f"ran {processes} processes, more than {limits.processes}, "
+                                     "and was stopped")
             peak = max(peak, _rss_mb(self._proc.pid))
             if peak > limits.memory_mb:
                 self._kill()

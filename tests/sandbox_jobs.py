@@ -32,3 +32,62 @@ def boom(progress=None):
 
 def environment(name, progress=None):
     return os.environ.get(name)
+
+
+def environ(progress=None):
+    """The job's environment, and the raw block the kernel shows for the process."""
+    with open("/proc/self/environ", "rb") as f:
+        raw = f.read().decode(errors="replace")
+    return {"names": sorted(os.environ), "raw": raw}
+
+
+def open_fds(progress=None):
+    """Every descriptor the job holds, with what it points at (the listing's own dir fd too)."""
+    fds = {}
+    for fd in os.listdir("/proc/self/fd"):
+        try:
+            fds[int(fd)] = os.readlink(f"/proc/self/fd/{fd}")
+        except OSError:
+            pass
+    return fds
+
+
+def connect(port, progress=None):
+    import socket
+
+    try:
+        with socket.create_connection(("127.0.0.1", port), timeout=3) as s:
+            s.sendall(b"hello from the job")
+        return "connected"
+    except OSError as e:
+        return f"{type(e).__name__}: {e}"
+
+
+def fork_sleepers(n, progress=None):
+    """Start ``n`` sleeping processes, telling the parent each pid, then wait."""
+    for _ in range(n):
+        pid = os.fork()
+        if pid == 0:
+            time.sleep(120)
+            os._exit(0)
+        progress(pid=pid)
+    time.sleep(120)
+
+
+def daemon(progress=None):
+    """A double-forked, setsid process that leaves the job's tree; returns its pid."""
+    read, write = os.pipe()
+    if os.fork() == 0:
+        os.setsid()
+        pid = os.fork()
+        if pid == 0:
+            time.sleep(120)
+            os._exit(0)
+        os.write(write, str(pid).encode())
+        os._exit(0)
+    os.close(write)
+    return int(os.read(read, 32))
+
+
+def threads(progress=None):
+    return len(os.listdir("/proc/self/task"))
