@@ -270,9 +270,13 @@ class DistributedEvolution:
 
     def on_result(self, msg: dict) -> bool:
         """Takes the first result of each job; returns False for a duplicate or stray one."""
+        job = msg.get("job")
+        if (isinstance(job, str) and job not in self.dispatcher.jobs
+                and any(r["id"] == job for r in self.evo.records)):
+            self.dispatcher.duplicates += 1  # finished before a restart (results are latched)
+            return False
         if not self.dispatcher.result(msg):
             return False
-        job = msg["job"]
         if job.startswith("rollout-"):
             self.rollout_result = {**msg["result"], "node": msg["node"]}
             return True

@@ -156,6 +156,14 @@ def test_a_forged_result_leaves_the_run_directory_unchanged(tmp_path):
     assert line["id"] == held_by_a and line["evaluated_by"] == "sim-a"
     assert line["observation"] == proposed and line["stage"] == "sim"
     assert driver.status()["forged"] == 4
+    # Resumed by a new process: the same (latched) result again is a duplicate, not forged
+    evo2 = Evolution(Settings(task="gridworld-easy", mutator="offline", iterations=2), store)
+    again = DistributedEvolution(evo2, Dispatcher(clock=Clock()), parallel=3, rollout=False)
+    again.start()
+    assert not again.on_result({"type": "result", "job": held_by_a, "node": "sim-a",
+                                "result": {"ok": False}})
+    assert again.status()["duplicates"] == 1 and again.status()["forged"] == 0
+    assert len(store.load()) == 1
 
 
 def test_unclaimed_offers_are_repeated_for_late_workers():
