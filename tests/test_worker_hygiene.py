@@ -150,6 +150,29 @@ def test_the_real_gridworld_job_trains_and_fills_the_compile_cache_inside_the_na
         assert net.startswith("none"), net
 
 
+REFUSED = """
+import os, sys
+sys.path.insert(0, sys.argv[1])
+from limen import isolation
+def refuse(flags):
+    raise PermissionError(1, "Operation not permitted")
+isolation._unshare = refuse
+os.geteuid = lambda: int(sys.argv[2])
+print(isolation.leave_network())
+print(isolation.cap_tasks(8, own_user_namespace=False))
+"""
+
+
+@pytest.mark.parametrize("euid", [0, 1000])
+def test_a_refused_namespace_is_reported_not_raised(euid):
+    # In a fresh process: the non-root path forks a probe, unsafe once JAX runs threads here.
+    run = subprocess.run([sys.executable, "-c", REFUSED, str(REPO), str(euid)],
+                         capture_output=True, text=True, timeout=60)
+    why, cap = run.stdout.splitlines()
+    assert "Operation not permitted" in why and "unshare(CLONE_NEW" in why, run.stderr
+    assert cap.startswith("no kernel cap")
+
+
 PROBE = """
 import os, sys, time
 sys.path.insert(0, sys.argv[1])
