@@ -1,10 +1,12 @@
 """ROS 2 bridge figures: phi latency (raw state in -> observation out, across processes,
-p50/p99), the highest frame rate phi sustains without drops, bag write/read throughput.
+p50/p99 per offered frame rate), drops at each rate up to 1 kHz, on the Go1 state (15
+messages a frame) and a gridworld state; bag write/read throughput.
 
-    python bench/bench_ros.py [--frames 300] [--seconds 2]
-    python bench/bench_ros.py --bags-only     # bag figures alone, no ROS build
+    python bench/bench_ros.py [--tasks go1-push,gridworld-easy] [--seconds 3] [--frames 300]
 
-Builds ros_ws with colcon into a temp dir and starts ``phi`` as ``ros2 run`` would.
+Builds ros_ws with colcon into a temp dir and starts ``phi`` as ``ros2 run`` would. Raw
+messages carry their step stamp (``limen.phi``); every observation is matched to its
+frame by that stamp, so latency is measured at every rate, 1 kHz included.
 """
 
 import argparse
@@ -20,9 +22,6 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 from ros_nodes import Nodes, build_workspace  # noqa: E402
-
-TASK, TOPIC = "gridworld-easy", "/limen/gridworld_easy"
-
 
 def interface_file(task, path: Path) -> Path:
     from limen.program import Interface, combine, constants_preamble
@@ -63,95 +62,173 @@ def machine() -> str:
     return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}"
 
 
+def cpu_s(pid: int, thread: int | None = None) -> float:
+    """User + system CPU seconds of a process so far (all its threads: DDS's too), or of
+    one of its threads."""
+    path = f"/proc/{pid}/task/{thread}/stat" if thread else f"/proc/{pid}/stat"
+    fields = open(path).read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def raw_messages(task):
+    """The task's first raw state as stamped CDR messages (topic, type, bytes) and, per
+    message, a function that patches a new stamp into the bytes."""
+    import jax
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray, Int32MultiArray, MultiArrayDimension
+
+    from limen.bags import JOINT_FIELDS, raw_field_topic, task_raw_fields
+    from limen.stamps import stamp_label
+
+    fields = task_raw_fields(task)
+    raw = {k: np.asarray(v) for k, v in task.raw_from_state(task.reset(jax.random.key(0))).items()}
+    out = []
+    if "qpos" in fields:
+        m = JointState(position=raw["qpos"].astype(float).tolist(),
+                       velocity=raw["qvel"].astype(float).tolist())
+        m.name = [f"q{i}" for i in range(len(m.position))]
+
+        def joints(b, ns):  # header.stamp: int32 sec, uint32 nanosec after the CDR header
+            b[4:12] = np.array([ns // 10**9, ns % 10**9], "<u4").tobytes()
+        out.append((raw_field_topic(task.name, "qpos"), JointState,
+                    bytearray(serialize_message(m)), joints))
+    for name, (shape, dtype) in fields.items():
+        if name in JOINT_FIELDS:
+            continue
+        cls = Float64MultiArray if dtype.kind == "f" else Int32MultiArray
+        m = cls(data=raw[name].reshape(-1).tolist())
+        m.layout.dim = [MultiArrayDimension(label=name, size=int(np.prod(shape)), stride=1),
+                        MultiArrayDimension(label=stamp_label(0), size=1, stride=1)]
+        b = bytearray(serialize_message(m))
+        at = b.find(stamp_label(0).encode())
+
+        def patch(b, ns, at=at):
+            b[at:at + 25] = stamp_label(ns).encode()
+        out.append((raw_field_topic(task.name, name), cls, b, patch))
+    return out
+
+
+def phi_figures(task, base, nodes, frames, seconds, rates):
+    """Start phi on the task's default interface; offer frames one at a time (latency
+    at rest), then at each rate; every observation is matched to its frame's stamp."""
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Float32MultiArray, String
+
+    from limen.bags import topic
+    from limen.stamps import stamp_of
+
+    label = task.name.replace("-", "_")
+    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    node = rclpy.create_node(f"limen_bench_{label}")
+    sent, got, status = {}, {}, []
+
+    def on_obs(m):
+        got[stamp_of([m.layout.dim[-1].label])] = time.perf_counter()
+    node.create_subscription(Float32MultiArray, topic(task.name, "obs"), on_obs, qos)
+    node.create_subscription(String, "/limen/status/phi", lambda m: status.append(m.data), 10)
+    msgs = raw_messages(task)
+    pubs = [node.create_publisher(cls, tp, qos) for tp, cls, _, _ in msgs]
+    ex = EventsExecutor()  # spun here, one thread: publishing from a second deadlocks it
+    ex.add_node(node)
+    stamp = [1_000_000_000]
+
+    def frame():
+        stamp[0] += 1000  # a new step
+        for pub, (_, _, b, patch) in zip(pubs, msgs):
+            patch(b, stamp[0])
+            pub.publish(bytes(b))
+        sent[stamp[0]] = time.perf_counter()
+        return stamp[0]
+
+    def wait(cond, timeout):
+        end = time.monotonic() + timeout
+        while not cond() and time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.001)
+        return cond()
+
+    def summary(stamps):
+        lat = np.array([got[s] - sent[s] for s in stamps if s in got]) * 1e3
+        out = {"sent": len(stamps), "received": len(lat), "dropped": len(stamps) - len(lat)}
+        if len(lat):
+            out.update(p50_ms=float(np.percentile(lat, 50)), p99_ms=float(np.percentile(lat, 99)),
+                       max_ms=float(lat.max()))
+        return out
+
+    try:
+        phi = nodes.start(f"phi_{label}", "phi", task=task.name,
+                    interface=str(interface_file(task, base / f"{label}.py")))
+        nodes.wait_log(f"phi_{label}", "raw fields", 300)
+        deadline = time.monotonic() + 60  # discovery
+        while not wait(lambda: got, 0.2) and time.monotonic() < deadline:
+            frame()
+        assert got, "phi never answered"
+        wait(lambda: False, 1.0)
+        rest = []
+        for _ in range(frames):  # one frame at a time
+            s = frame()
+            wait(lambda: s in got, 1.0)
+            rest.append(s)
+        results = {"at_rest": summary(rest), "rates": {}}
+        for rate in rates:
+            wait(lambda: False, 0.5)
+            count, t0, stamps = int(rate * seconds), time.perf_counter(), []
+            cpu0, own0, main0 = cpu_s(phi.pid), cpu_s(os.getpid()), cpu_s(phi.pid, phi.pid)
+            for i in range(count):
+                stamps.append(frame())
+                while (pause := t0 + (i + 1) / rate - time.perf_counter()) > 0:
+                    ex.spin_once(timeout_sec=pause)
+            offered = count / (time.perf_counter() - t0)
+            wait(lambda: all(s in got for s in stamps), 3.0)
+            cpu = (cpu_s(phi.pid) - cpu0, cpu_s(os.getpid()) - own0,
+                   cpu_s(phi.pid, phi.pid) - main0)
+            results["rates"][str(int(rate))] = {
+                **summary(stamps), "offered_per_s": offered,
+                "phi_cpu_us_per_frame": cpu[0] / count * 1e6,
+                "phi_python_thread_cpu_us_per_frame": cpu[2] / count * 1e6,
+                "bench_cpu_us_per_frame": cpu[1] / count * 1e6}
+        wait(lambda: status, 2.0)
+        results["phi_counts"] = json.loads(status[-1]) if status else None
+        return results
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+
+
 def main():
     ap = argparse.ArgumentParser()
+    ap.add_argument("--tasks", default="go1-push,gridworld-easy")
     ap.add_argument("--frames", type=int, default=300)
-    ap.add_argument("--seconds", type=float, default=2.0)
-    ap.add_argument("--rates", default="50,100,200,400,800")
+    ap.add_argument("--seconds", type=float, default=3.0)
+    ap.add_argument("--rates", default="200,500,1000")
     ap.add_argument("--bag-steps", type=int, default=2000)
-    ap.add_argument("--bags-only", action="store_true", help="only the bag write/read figures")
     args = ap.parse_args()
-    if args.bags_only:
-        from limen.task import load_task
-
-        base = Path(tempfile.mkdtemp(prefix="limen-bench-bags-"))
-        bags = bag_throughput(load_task(TASK), base, args.bag_steps)
-        print(json.dumps({"machine": machine(), "bag": bags}, indent=2))
-        return
 
     import rclpy
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from std_msgs.msg import Float32MultiArray, Int32MultiArray
 
     from limen.task import load_task
 
-    task = load_task(TASK)
+    results = {"machine": machine(), "load_at_start": os.getloadavg()[0]}
     base = Path(tempfile.mkdtemp(prefix="limen-bench-ros-"))
-    results = {"machine": machine(), "bag": bag_throughput(task, base, args.bag_steps)}
+    results["bag"] = bag_throughput(load_task("gridworld-easy"), base, args.bag_steps)
     env = build_workspace(base)
     domain = 90
     nodes = Nodes(env, domain, base)
     rclpy.init(domain_id=domain)
-    node = rclpy.create_node("limen_bench")
-    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-    got = []
-    node.create_subscription(Float32MultiArray, f"{TOPIC}/obs",
-                             lambda m: got.append(time.perf_counter()), qos)
-    import jax
-    raw = {k: np.ravel(v).astype(int).tolist()
-           for k, v in task.raw_from_state(task.reset(jax.random.key(0))).items()}
-    pubs = {k: node.create_publisher(Int32MultiArray, f"{TOPIC}/raw/{k}", qos) for k in raw}
-    msgs = {k: Int32MultiArray(data=v) for k, v in raw.items()}
     try:
-        nodes.start("phi", "phi", task=TASK, interface=str(interface_file(task, base / "i.py")))
-        nodes.wait_log("phi", "raw fields", 180)
-
-        def spin(seconds):
-            end = time.perf_counter() + seconds
-            while time.perf_counter() < end:
-                rclpy.spin_once(node, timeout_sec=0.001)
-
-        def frame():
-            for k, p in pubs.items():
-                p.publish(msgs[k])
-            return time.perf_counter()
-
-        deadline = time.monotonic() + 30  # discovery and φ's first compile
-        while not got and time.monotonic() < deadline:
-            frame()
-            spin(0.2)
-        spin(1.0)
-        lat = []
-        for _ in range(args.frames):  # one frame at a time: latency
-            n = len(got)
-            sent = frame()
-            end = time.perf_counter() + 1.0
-            while len(got) == n and time.perf_counter() < end:
-                rclpy.spin_once(node, timeout_sec=0.0005)
-            if len(got) > n:
-                lat.append(got[-1] - sent)
-        lat_ms = np.array(lat) * 1e3
-        results["phi_latency_ms"] = {"p50": float(np.percentile(lat_ms, 50)),
-                                     "p99": float(np.percentile(lat_ms, 99)),
-                                     "frames": len(lat), "lost": args.frames - len(lat)}
-        rates = {}
-        for rate in [float(r) for r in args.rates.split(",")]:
-            spin(0.5)
-            n0, count = len(got), int(rate * args.seconds)
-            t0 = time.perf_counter()
-            for i in range(count):
-                frame()
-                while time.perf_counter() < t0 + (i + 1) / rate:
-                    rclpy.spin_once(node, timeout_sec=0)
-            spin(1.5)
-            rates[rate] = {"sent": count, "received": len(got) - n0}
-        results["phi_rates_frames_per_s"] = rates
-        ok = [r for r, v in rates.items() if v["received"] == v["sent"]]
-        results["phi_max_rate_without_drops"] = max(ok) if ok else None
+        for name in args.tasks.split(","):
+            results[f"phi_{name}"] = phi_figures(
+                load_task(name), base, nodes, args.frames, args.seconds,
+                [float(r) for r in args.rates.split(",")])
     finally:
         nodes.close()
-        node.destroy_node()
         rclpy.shutdown()
+    go1 = results.get("phi_go1-push", {}).get("rates", {}).get("1000")
+    if go1:
+        results["target_go1_1khz"] = {"p99_ms": go1.get("p99_ms"), "dropped": go1["dropped"],
+                                      "met": go1["dropped"] == 0 and go1.get("p99_ms", 9) < 1.0}
     print(json.dumps(results, indent=2))
 
 

@@ -93,15 +93,18 @@ class Encoder:
             topic(task, n) for n in ("joint_states", "obs", "action", "reward"))
 
     @staticmethod
-    def array(label: str, value) -> tuple[str, bytes]:
+    def array(label: str, value, stamp_ns: int | None = None) -> tuple[str, bytes]:
         """A raw field: float64 for float fields, int32 for integer and bool ones."""
         a = np.asarray(value)
         if a.dtype.kind == "f":
-            return "std_msgs/msg/Float64MultiArray", cdr.multiarray(label, a, np.float64)
-        return "std_msgs/msg/Int32MultiArray", cdr.multiarray(label, a, np.int32)
+            return "std_msgs/msg/Float64MultiArray", cdr.multiarray(label, a, np.float64, stamp_ns)
+        return "std_msgs/msg/Int32MultiArray", cdr.multiarray(label, a, np.int32, stamp_ns)
 
-    def step(self, traj: Trajectory, i: int, stamp_ns: int) -> list[tuple[str, str, bytes]]:
-        """Step ``i``'s messages; past the last action (the final state) only raw fields."""
+    def step(self, traj: Trajectory, i: int, stamp_ns: int,
+             stamped: bool = False) -> list[tuple[str, str, bytes]]:
+        """Step ``i``'s messages; past the last action (the final state) only raw fields.
+        ``stamped`` (live streams): raw arrays also carry the step stamp in their layout
+        (``limen.phi``), as JointState does in its header; bags have their log times."""
         out = []
         if "qpos" in traj.raw:
             qpos = np.asarray(traj.raw["qpos"][i]).reshape(-1)
@@ -110,7 +113,8 @@ class Encoder:
             out.append((self.joints, "sensor_msgs/msg/JointState",
                         cdr.joint_state(stamp_ns, names, qpos, qvel)))
         for name in self.raw_names:
-            out.append((self.topics[name], *self.array(name, traj.raw[name][i])))
+            out.append((self.topics[name], *self.array(name, traj.raw[name][i],
+                                                       stamp_ns if stamped else None)))
         if i >= traj.steps:
             return out
         f32a = "std_msgs/msg/Float32MultiArray"

@@ -48,26 +48,6 @@ def _observation_fn(text: str, task):
     return lambda state: jnp.asarray(fn(state), jnp.float32).reshape(-1)
 
 
-# A raw-state message carries its step's stamp (ns): JointState in header.stamp, a
-# MultiArray as a last layout dim of size 1 labelled "stamp:<19 digits>" (fixed width,
-# so an encoder can patch it into a cached prefix). Readers of the shape drop that dim.
-STAMP_PREFIX = "stamp:"
-
-
-def stamp_label(stamp_ns: int) -> str:
-    return f"{STAMP_PREFIX}{int(stamp_ns):019d}"
-
-
-def stamp_of(labels) -> int | None:
-    """The stamp in a layout's dim labels (the last one), or None if unstamped."""
-    if labels and labels[-1].startswith(STAMP_PREFIX):
-        try:
-            return int(labels[-1][len(STAMP_PREFIX):])
-        except ValueError:
-            return None
-    return None
-
-
 class FrameLayout:
     """Where each raw field sits in a frame's flat buffers, one buffer per dtype: φ is
     compiled for those few buffers, so a call converts 1-2 arrays, not one per field."""
@@ -167,14 +147,16 @@ class FrameAssembler:
     of their frame are dropped as stale. ``counts`` says how many of each.
     """
 
-    MAX_PENDING = 8  # stamps in flight; a later one pushes out the oldest
+    MAX_PENDING = 32  # stamps in flight (topics may lag one another); more push out the oldest
 
     def __init__(self, fields: dict, max_skew_s: float = 0.5):
         self.fields = fields  # name -> (shape, dtype)
         self.layout = FrameLayout(fields)
+        self.n_fields = len(fields)
         self.max_skew_s = max_skew_s
         self.pending: dict = {}  # stamp (or None) -> _Pending
         self.last_stamp = None
+        self.next_expiry = math.inf  # no field waits past this (monotonic s)
         self.counts = {"frames": 0, "bad_length": 0, "nonfinite": 0, "stale": 0,
                        "superseded": 0, "unknown": 0, "late": 0, "incomplete": 0}
 
@@ -185,7 +167,7 @@ class FrameAssembler:
             self.counts["unknown"] += 1
             return None, "unknown"
         g, a, b, _ = slot
-        v = np.asarray(values).reshape(-1)
+        v = np.asarray(values)
         if v.size != b - a:
             self.counts["bad_length"] += 1
             return None, f"{name}: {v.size} values, expected {b - a}"
@@ -195,30 +177,38 @@ class FrameAssembler:
         if stamp is not None and self.last_stamp is not None and stamp <= self.last_stamp:
             self.counts["late"] += 1
             return None, f"{name}: late (stamp {stamp}, last frame {self.last_stamp})"
-        p = self.pending.get(stamp)
+        pending = self.pending
+        p = pending.get(stamp)
         if p is None:
-            if len(self.pending) >= self.MAX_PENDING:
-                del self.pending[next(iter(self.pending))]
+            if len(pending) >= self.MAX_PENDING:
+                del pending[next(iter(pending))]
                 self.counts["incomplete"] += 1
-            p = self.pending[stamp] = _Pending(self.layout.new())
-        if name in p.times:
+            p = pending[stamp] = _Pending(self.layout.new())
+        times = p.times
+        if name in times:
             self.counts["superseded"] += 1  # a field's earlier message never made a frame
-        p.buffers[g][a:b] = v
-        p.times[name] = now
-        why = self._expire(now)  # may name fields of other frames: this one can still finish
-        if len(p.times) < len(self.layout.slots):
+        p.buffers[g][a:b] = v.reshape(-1)
+        times[name] = now
+        why = None
+        if now > self.next_expiry:  # may name fields of other frames: this one can still finish
+            why = self._expire(now)
+        else:
+            self.next_expiry = min(self.next_expiry, now + self.max_skew_s)
+        if len(times) < self.n_fields:
             return None, why
-        del self.pending[stamp]
+        del pending[stamp]
         if stamp is not None:
             self.last_stamp = stamp
-            for s in [s for s in self.pending if s is not None and s < stamp]:
-                del self.pending[s]
+            for s in [s for s in pending if s is not None and s < stamp]:
+                del pending[s]
                 self.counts["incomplete"] += 1
+        if not pending:
+            self.next_expiry = math.inf
         self.counts["frames"] += 1
         return Frame(self.layout, p.buffers, stamp), why
 
     def _expire(self, now: float) -> str | None:
-        stale = []
+        stale, oldest = [], math.inf
         for key, p in list(self.pending.items()):
             old = [k for k, t in p.times.items() if now - t > self.max_skew_s]
             for k in old:
@@ -226,6 +216,9 @@ class FrameAssembler:
             stale += old
             if not p.times:
                 del self.pending[key]
+            else:
+                oldest = min(oldest, *p.times.values())
+        self.next_expiry = oldest + self.max_skew_s
         if not stale:
             return None
         self.counts["stale"] += len(stale)

@@ -6,7 +6,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from limen.phi import FrameAssembler, FrameLayout, stamp_label, stamp_of
+from limen.phi import FrameAssembler, FrameLayout
+from limen.stamps import stamp_label, stamp_of
 
 SAMPLES = Path(__file__).resolve().parent.parent / "bags"
 FIELDS = {"qpos": ((3,), np.dtype("float64")), "step": ((), np.dtype("int32")),
@@ -32,10 +33,10 @@ def test_stamped_frames_never_mix_two_steps():
 
 def test_stamped_frames_of_unfinished_steps_are_bounded_and_expire():
     f = FrameAssembler(FIELDS, max_skew_s=0.5)
-    for s in range(20):  # only qpos ever arrives: at most MAX_PENDING steps wait
-        f.add("qpos", [s, s, s], 0.01 * s, stamp=s)
+    for s in range(40):  # only qpos ever arrives: at most MAX_PENDING steps wait
+        f.add("qpos", [s, s, s], 0.001 * s, stamp=s)
     assert len(f.pending) == FrameAssembler.MAX_PENDING
-    assert f.counts["incomplete"] == 20 - FrameAssembler.MAX_PENDING
+    assert f.counts["incomplete"] == 40 - FrameAssembler.MAX_PENDING
     frame, why = f.add("step", [1], 10.0, stamp=99)  # everything else is now stale
     assert frame is None and why.startswith("stale") and list(f.pending) == [99]
 
@@ -77,3 +78,28 @@ def test_compiled_phi_equals_the_jitted_phi_on_recorded_states(name):
     wrong = [b.astype(np.float16) for b in phi.layout.pack(raw)]
     with pytest.raises(Exception):  # compiled for one frame layout: no silent recompile
         phi(wrong)
+
+
+def test_stamped_cdr_decodes_with_rosbags_and_our_reader():
+    from rosbags.typesys import Stores, get_typestore
+
+    from limen import cdr, cdr_decode
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    for value, dtype, wire, mt in [(np.arange(8).reshape(2, 2, 2), np.int32, "i", "Int32"),
+                                   (np.float64(3.5), np.float64, "d", "Float64"),
+                                   (np.arange(5.0), np.float32, "f", "Float32")]:
+        for stamp in (None, 1_700_000_000_123_456_789):
+            b = cdr.multiarray("x", value, dtype, stamp)
+            msg = ts.deserialize_cdr(b, f"std_msgs/msg/{mt}MultiArray")
+            labels = [d.label for d in msg.layout.dim]
+            assert stamp_of(labels) == stamp
+            assert bytes(ts.serialize_cdr(msg, f"std_msgs/msg/{mt}MultiArray")) == b
+            data, got = cdr_decode.multiarray(b, wire)
+            assert got == stamp and np.array_equal(data, np.ravel(value).astype(dtype))
+    js = cdr.joint_state(5 * 10**9 + 3, ["a", "bc"], np.array([1.0, 2.0]), np.array([3.0, 4.0]))
+    pos, vel, stamp = cdr_decode.joint_state(js)
+    assert pos.tolist() == [1, 2] and vel.tolist() == [3, 4] and stamp == 5 * 10**9 + 3
+    for bad in (b"", b"\x00\x01\x00\x00\x05", js[:20], b"\x07\x07\x00\x00" + js[4:]):
+        with pytest.raises(ValueError):
+            cdr_decode.joint_state(bad)

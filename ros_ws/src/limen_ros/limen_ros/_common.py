@@ -38,14 +38,35 @@ def from_msg(msg: String) -> dict | None:
     return data if isinstance(data, dict) and "type" in data else None
 
 
-def run(make_node, args=None) -> int:
-    """Init, build the node, spin until it is done or SIGINT/SIGTERM, shut down cleanly."""
+def _executor(node, events):
+    """rclpy's EventsExecutor (C++, no wait set rebuilt per message) when asked and
+    available, else the default single-threaded one."""
+    if events and events(node):
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError:
+            node.get_logger().warning("no rclpy.experimental.EventsExecutor here: "
+                                      "using the default executor")
+        else:
+            ex = EventsExecutor()
+            ex.add_node(node)
+            return ex
+    return None
+
+
+def run(make_node, args=None, events=None) -> int:
+    """Init, build the node, spin until it is done or SIGINT/SIGTERM, shut down cleanly.
+    ``events(node)`` true: spin on the EventsExecutor."""
     rclpy.init(args=args)
     node = None
     try:
         node = make_node()
+        ex = _executor(node, events)
         while rclpy.ok() and not getattr(node, "done", False):
-            rclpy.spin_once(node, timeout_sec=0.1)
+            if ex is not None:
+                ex.spin_once(timeout_sec=0.1)
+            else:
+                rclpy.spin_once(node, timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

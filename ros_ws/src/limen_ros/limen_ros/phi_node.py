@@ -1,14 +1,19 @@
 """``phi``: the robot-side preprocessing node. Raw state topics in, φ(state) out.
 
-Loads an exported interface (.py from a run), assembles one frame from the task's
-raw topics (``limen.bags`` names them), applies φ and publishes the observation;
-with ``policy`` set it also runs the exported policy and publishes its action. Bad
-input is counted and dropped with a throttled warning; the node keeps running.
+Loads an exported interface (.py from a run), assembles one frame per step from the
+task's raw topics (``limen.bags`` names them; stamped messages by their step stamp,
+``limen.phi``), applies φ compiled ahead of time for one frame and publishes the
+observation with the frame's stamp; with ``policy`` set it also runs the exported
+policy and publishes its action (same stamp). Bad input is counted and dropped with a
+throttled warning; the node keeps running. Callbacks run on rclpy's EventsExecutor
+(``executor:=events``, the default) where it exists: the wait-set executor costs
+tens of microseconds per message, and a Go1 frame is 15 messages.
 """
 
 from __future__ import annotations
 
 import time
+from collections import deque
 
 import numpy as np
 from rclpy.node import Node
@@ -16,7 +21,22 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import (Float32MultiArray, Float64MultiArray, Int32MultiArray,
                           MultiArrayDimension, String)
 
+from limen import cdr_decode
 from limen_ros._common import STATUS, STREAM_QOS, run, to_msg
+
+
+def stamped_array(values: np.ndarray, label: str, stamp) -> Float32MultiArray:
+    """A float32 vector with its layout dim and, when known, the step stamp's dim."""
+    from limen.stamps import stamp_label
+
+    msg = Float32MultiArray()
+    msg.data = values  # a float32 ndarray is taken as is
+    n = len(values)
+    dims = [MultiArrayDimension(label=label, size=n, stride=n)]
+    if stamp is not None:
+        dims.append(MultiArrayDimension(label=stamp_label(stamp), size=1, stride=1))
+    msg.layout.dim = dims
+    return msg
 
 
 class Phi(Node):
@@ -26,18 +46,24 @@ class Phi(Node):
         jax.config.update("jax_platforms", "cpu")
 
         from limen.bags import JOINT_FIELDS, raw_field_topic, task_raw_fields, topic
-        from limen.phi import FrameAssembler, load_interface
+        from limen.phi import FrameAssembler, FramePhi
         from limen.task import load_task
 
         p = {name: self.declare_parameter(name, default).value for name, default in [
             ("task", "gridworld-easy"), ("interface", ""), ("policy", ""), ("obs_topic", ""),
-            ("max_skew_s", 0.5), ("warn_period_s", 2.0)]}
+            ("max_skew_s", 0.5), ("warn_period_s", 2.0), ("sync", "stamp"),
+            ("executor", "events")]}
         if not p["interface"]:
             raise SystemExit("phi: set -p interface:=runs/NAME/best_interface.py")
+        if p["sync"] not in ("stamp", "arrival"):
+            raise SystemExit(f"phi: sync must be stamp or arrival, not {p['sync']!r}")
+        self.executor_kind = p["executor"]
         task = load_task(p["task"])
         self.fields = task_raw_fields(task)
-        self.observe = load_interface(p["interface"], task)[0]
         self.assembler = FrameAssembler(self.fields, p["max_skew_s"])
+        self.phi = FramePhi(p["interface"], task, self.assembler.layout)
+        self.use_stamps = p["sync"] == "stamp"
+        self.arrays_stamped = False  # did the last raw array carry a stamp?
         self.policy = self._load_policy(p["policy"]) if p["policy"] else None
         self.warn_period_s = p["warn_period_s"]
         self.last_warn = 0.0
@@ -46,18 +72,21 @@ class Phi(Node):
         self.pub_act = self.create_publisher(Float32MultiArray, topic(task.name, "phi_action"),
                                              STREAM_QOS)
         self.pub_status = self.create_publisher(String, STATUS + "/phi", 10)
+        # raw=True: the callbacks get CDR bytes and decode them (limen.cdr_decode), far
+        # cheaper than rclpy's message objects
         if "qpos" in self.fields:
             self.create_subscription(JointState, raw_field_topic(task.name, "qpos"),
-                                     self._on_joints, STREAM_QOS)
+                                     self._on_joints, STREAM_QOS, raw=True)
         for name, (_, dtype) in self.fields.items():
             if name in JOINT_FIELDS:
                 continue
-            kind = Float64MultiArray if dtype.kind == "f" else Int32MultiArray
+            kind, wire = (Float64MultiArray, "d") if dtype.kind == "f" else (Int32MultiArray, "i")
             self.create_subscription(kind, raw_field_topic(task.name, name),
-                                     lambda m, n=name: self._on_field(n, m.data), STREAM_QOS)
+                                     lambda b, n=name, w=wire: self._on_array(n, b, w),
+                                     STREAM_QOS, raw=True)
         self.create_timer(1.0, lambda: self.pub_status.publish(
             to_msg({"type": "phi", **self.assembler.counts})))
-        self.latency = []  # receive of the completing field -> publish, seconds
+        self.latency = deque(maxlen=10000)  # completing field received -> published, s
         self.get_logger().info(f"phi for {task.name}: {len(self.fields)} raw fields")
 
     @staticmethod
@@ -65,10 +94,29 @@ class Phi(Node):
         from limen.policy import load_policy  # a run's policies/<id>/ (NumPy only)
         return load_policy(path)
 
-    def _on_joints(self, msg):
-        self._on_field("qpos", msg.position)
+    def _undecodable(self, why):
+        self.assembler.counts["undecodable"] = self.assembler.counts.get("undecodable", 0) + 1
+        self._warn(why)
+
+    def _on_array(self, name, data: bytes, wire: str):
+        try:
+            values, stamp = cdr_decode.multiarray(data, wire)
+        except ValueError as e:
+            return self._undecodable(f"{name}: {e}")
+        self.arrays_stamped = stamp is not None
+        self._on_field(name, values, stamp if self.use_stamps else None)
+
+    def _on_joints(self, data: bytes):
+        try:
+            qpos, qvel, stamp = cdr_decode.joint_state(data)
+        except ValueError as e:
+            return self._undecodable(f"joint_states: {e}")
+        # a JointState is stamped by its driver anyway: it joins by stamp only when the
+        # arrays are stamped too (a bag replay's are not)
+        stamp = stamp if self.use_stamps and self.arrays_stamped else None
+        self._on_field("qpos", qpos, stamp)
         if "qvel" in self.fields:
-            self._on_field("qvel", msg.velocity)
+            self._on_field("qvel", qvel, stamp)
 
     def _warn(self, why):
         now = time.monotonic()
@@ -76,32 +124,28 @@ class Phi(Node):
             self.last_warn = now
             self.get_logger().warning(f"dropped input ({why}); counts {self.assembler.counts}")
 
-    def _on_field(self, name, data):
+    def _on_field(self, name, data, stamp=None):
         t0 = time.perf_counter()
-        frame, why = self.assembler.add(name, np.asarray(data), time.monotonic())
+        frame, why = self.assembler.add(name, data, time.monotonic(), stamp)
         if why:
             self._warn(why)
         if frame is None:
             return
         try:
-            obs = self.observe(frame)
+            obs = self.phi(frame.buffers)
         except Exception as e:  # φ failing on odd (but well-formed) input: drop the frame
             self.assembler.counts["phi_error"] = self.assembler.counts.get("phi_error", 0) + 1
             self._warn(f"φ raised {type(e).__name__}: {e}")
             return
-        out = Float32MultiArray(data=obs.tolist())
-        out.layout.dim = [MultiArrayDimension(label="obs", size=len(obs), stride=len(obs))]
-        self.pub_obs.publish(out)
+        self.pub_obs.publish(stamped_array(obs, "obs", frame.stamp))
         if self.policy is not None:
             act = np.asarray(self.policy.act(obs), np.float32).reshape(-1)
-            a = Float32MultiArray(data=act.tolist())
-            a.layout.dim = [MultiArrayDimension(label="action", size=len(act), stride=len(act))]
-            self.pub_act.publish(a)
+            self.pub_act.publish(stamped_array(act, "action", frame.stamp))
         self.latency.append(time.perf_counter() - t0)
 
 
 def main(args=None):
-    return run(Phi, args)
+    return run(Phi, args, events=lambda node: node.executor_kind == "events")
 
 
 if __name__ == "__main__":

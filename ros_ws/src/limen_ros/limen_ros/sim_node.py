@@ -125,7 +125,7 @@ class Sim(Node):
 
         enc = Encoder(task, traj.raw.keys())
         for i in range(traj.steps):
-            for topic, msgtype, data in enc.step(traj, i, time.time_ns()):
+            for topic, msgtype, data in enc.step(traj, i, time.time_ns(), stamped=True):
                 with self.stream_lock:
                     if topic not in self.stream_pubs:
                         pkg, _, name = msgtype.split("/")
