@@ -15,7 +15,8 @@ Messages of one step are written in that order with the same timestamp
 in, then the final one): the last stamp carries only the raw fields. Bytes are CDR
 encoded by :mod:`limen.cdr`, byte for byte as ``rosbags`` encodes them (``rclpy``'s
 ``serialize_message`` adds trailing bytes that other readers reject), and the same
-bytes are what a node publishes live, so a bag and the live stream agree. Bags are
+bytes are what a node publishes live, so a bag and the live stream agree (live raw
+arrays add one layout dim, their step stamp: :mod:`limen.stamps`). Bags are
 written by ``rosbags``; tests read them with the official ``mcap`` + ``mcap_ros2``.
 A bag's custom metadata names the candidate, task, success, steps and dt.
 """
