@@ -3,6 +3,7 @@ p50/p99 per offered frame rate), drops at each rate up to 1 kHz, on the Go1 stat
 messages a frame) and a gridworld state; bag write/read throughput.
 
     python bench/bench_ros.py [--tasks go1-push,gridworld-easy] [--seconds 3] [--frames 300]
+    python bench/bench_ros.py --bags-only        # bag write/read alone (first, second bag)
 
 Builds ros_ws with colcon into a temp dir and starts ``phi`` as ``ros2 run`` would. Raw
 messages carry their step stamp (``limen.phi``); every observation is matched to its
@@ -204,6 +205,7 @@ def main():
     ap.add_argument("--seconds", type=float, default=3.0)
     ap.add_argument("--rates", default="200,500,1000")
     ap.add_argument("--bag-steps", type=int, default=2000)
+    ap.add_argument("--bags-only", action="store_true", help="the bag figures alone, no ROS build")
     args = ap.parse_args()
 
     import rclpy
@@ -213,6 +215,9 @@ def main():
     results = {"machine": machine(), "load_at_start": os.getloadavg()[0]}
     base = Path(tempfile.mkdtemp(prefix="limen-bench-ros-"))
     results["bag"] = bag_throughput(load_task("gridworld-easy"), base, args.bag_steps)
+    if args.bags_only:
+        print(json.dumps(results, indent=2))
+        return
     env = build_workspace(base)
     domain = 90
     nodes = Nodes(env, domain, base)
