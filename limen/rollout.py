@@ -67,39 +67,70 @@ class JaxSim:
         return self.task.raw_from_state(out.state), bool(out.done)
 
 
+class Episode:
+    """One episode stepped action by action, from the JAX task's ``reset`` for ``seed``,
+    in the task's native simulator (or :class:`JaxSim`). :func:`rollout` drives it with a
+    policy; the ``sim`` node's external-control mode with the actions a robot-side
+    policy publishes, so both step the same way."""
+
+    def __init__(self, task, seed: int = 0, steps: int | None = None):
+        import jax
+
+        self.task = task
+        self.sim = task.native() if task.native is not None else JaxSim(task)
+        self.raw = self.sim.reset(jax.jit(task.reset)(jax.random.key(seed)))
+        self.records, self.actions = [self.raw], []
+        self.max_steps = steps or task.max_steps
+        self.done = False
+
+    def coerce(self, action) -> np.ndarray:
+        """An action as the simulator takes it: int32 scalar (discrete) or float32 in [-1, 1]."""
+        if self.task.discrete:
+            return np.asarray(action, np.int32).reshape(())
+        a = np.clip(np.asarray(action, np.float32), -1.0, 1.0)
+        if a.shape != (self.task.action_dim,):
+            raise ValueError(f"action has shape {a.shape}, the task takes ({self.task.action_dim},)")
+        return a
+
+    def step(self, action) -> tuple[np.ndarray, dict]:
+        """Apply one action; (the action as applied, the next raw state)."""
+        if self.done:
+            raise RuntimeError("the episode is over")
+        a = self.coerce(action)
+        nxt, done = self.sim.step(a)
+        self.actions.append(a)
+        self.records.append(nxt)
+        self.raw = nxt
+        self.done = bool(done) or len(self.actions) >= self.max_steps
+        return a, nxt
+
+    def outcome(self) -> tuple[dict, np.ndarray, dict]:
+        """(raw (T+1, ...), actions (T, ...), the task's summary with ``success``)."""
+        task = self.task
+        stacked = {k: np.stack([np.asarray(r[k]) for r in self.records]) for k in self.records[0]}
+        action = np.stack(self.actions)
+        if task.score_raw is not None:
+            metric = task.score_raw(stacked)
+        else:
+            metric = {"success": bool(task.success_from_raw({**stacked, "action": action}))}
+        return stacked, action, metric
+
+
 def rollout(task, interface: Interface, policy, steps: int | None = None,
             seed: int = 0, sample: bool | None = None) -> Trajectory:
     """One episode of ``policy`` (anything with ``act(obs[, rng]) -> action``) on ``task``.
     ``sample`` draws discrete actions from the policy (default: for discrete tasks, as
     their success is measured); continuous actions are always the mean."""
-    import jax
-
     observe, reward = interface_functions(task, interface)
-    sim = task.native() if task.native is not None else JaxSim(task)
-    raw = sim.reset(jax.jit(task.reset)(jax.random.key(seed)))
+    episode = Episode(task, seed, steps)
     rng = np.random.default_rng(seed) if (task.discrete if sample is None else sample) else None
-    records, obs, actions, rewards = [raw], [], [], []
-    for _ in range(steps or task.max_steps):
-        state = task.state_from_raw(raw)
+    obs, rewards = [], []
+    while not episode.done:
+        state = task.state_from_raw(episode.raw)
         o = np.asarray(observe(state), np.float32)
-        if task.discrete:
-            a = np.asarray(policy.act(o, rng) if rng is not None else policy.act(o),
-                           np.int32).reshape(())
-        else:
-            a = np.clip(np.asarray(policy.act(o), np.float32), -1.0, 1.0)
-        nxt, done = sim.step(a)
+        a, nxt = episode.step(policy.act(o, rng) if rng is not None else policy.act(o))
         rewards.append(float(reward(state, a, task.state_from_raw(nxt))))
         obs.append(o)
-        actions.append(a)
-        records.append(nxt)
-        raw = nxt
-        if done:
-            break
-    stacked = {k: np.stack([np.asarray(r[k]) for r in records]) for k in records[0]}
-    action = np.stack(actions)
-    if task.score_raw is not None:
-        metric = task.score_raw(stacked)
-    else:
-        metric = {"success": bool(task.success_from_raw({**stacked, "action": action}))}
+    stacked, action, metric = episode.outcome()
     return Trajectory(stacked, np.stack(obs), action, np.asarray(rewards, np.float32),
                       bool(metric["success"]), metric)

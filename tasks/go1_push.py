@@ -42,7 +42,8 @@ RAW_FIELDS = {  # name -> shape of one step's raw record (also state.data / stat
     "qpos": (19,), "qvel": (18,), "ctrl": (12,), "actuator_force": (12,),
     "gyro": (3,), "gravity": (3,), "local_linvel": (3,), "upvector": (3,),
     "pos_xy": (2,), "height": (), "heading": (), "push_force": (3,), "last_act": (12,),
-    "step_count": (), "push_count": (), "cum_pos_error": (),
+    "step_count": ((), "int32"),  # an int on the wire (Int32MultiArray): phi must know
+    "push_count": (), "cum_pos_error": (),
 }
 
 STATE_DOC = """\

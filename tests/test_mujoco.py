@@ -15,6 +15,7 @@ pytest.importorskip("mujoco.mjx")
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
+from limen.bags import task_raw_fields  # noqa: E402
 from limen.evaluate import evaluate_interface  # noqa: E402
 from limen.policy import load_policy, save_policy  # noqa: E402
 from limen.ppo import init_policy  # noqa: E402
@@ -122,8 +123,9 @@ def test_go1_reset_step_and_termination(go1, go1_step):
     s = go1.reset(jax.random.key(0))
     assert np.allclose(s.info["gravity"], [0, 0, -1], atol=1e-6)
     assert abs(float(s.info["height"]) - 0.278) < 1e-3
-    for name, shape in go1_push.RAW_FIELDS.items():
+    for name, (shape, dtype) in task_raw_fields(go1).items():
         assert np.shape(go1.raw_from_state(s)[name]) == shape, name
+        assert go1.raw_from_state(s)[name].dtype.kind == dtype.kind, name  # phi's wire type
     for _ in range(10):  # the home pose holds
         out = go1_step(jax.random.key(0), s, jnp.zeros(12))
         s = out.state

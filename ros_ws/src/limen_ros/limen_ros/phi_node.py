@@ -4,7 +4,8 @@ Loads an exported interface (.py from a run), assembles one frame per step from 
 task's raw topics (``limen.bags`` names them; stamped messages by their step stamp,
 ``limen.phi``), applies φ compiled ahead of time for one frame and publishes the
 observation with the frame's stamp; with ``policy`` set it also runs the exported
-policy and publishes its action (same stamp). Bad input is counted and dropped with a
+policy and publishes its action (same stamp; discrete actions drawn as ``limen.rollout``
+draws them for ``seed``). Bad input is counted and dropped with a
 throttled warning; the node keeps running. Callbacks run on rclpy's EventsExecutor
 (``executor:=events``, the default) where it exists: the wait-set executor costs
 tens of microseconds per message, and a Go1 frame is 15 messages.
@@ -52,7 +53,7 @@ class Phi(Node):
         p = {name: self.declare_parameter(name, default).value for name, default in [
             ("task", "gridworld-easy"), ("interface", ""), ("policy", ""), ("obs_topic", ""),
             ("max_skew_s", 0.5), ("warn_period_s", 2.0), ("sync", "stamp"),
-            ("executor", "events")]}
+            ("executor", "events"), ("sample", "auto"), ("seed", 0)]}
         if not p["interface"]:
             raise SystemExit("phi: set -p interface:=runs/NAME/best_interface.py")
         if p["sync"] not in ("stamp", "arrival"):
@@ -65,6 +66,10 @@ class Phi(Node):
         self.use_stamps = p["sync"] == "stamp"
         self.arrays_stamped = False  # did the last raw array carry a stamp?
         self.policy = self._load_policy(p["policy"]) if p["policy"] else None
+        # discrete actions drawn from the policy, one draw per frame, as limen.rollout does
+        # for the same seed (sample:=auto: for discrete tasks)
+        sample = task.discrete if p["sample"] == "auto" else p["sample"] in ("true", "1", True)
+        self.rng = np.random.default_rng(p["seed"]) if sample else None
         self.warn_period_s = p["warn_period_s"]
         self.last_warn = 0.0
         self.pub_obs = self.create_publisher(
@@ -139,7 +144,8 @@ class Phi(Node):
             return
         self.pub_obs.publish(stamped_array(obs, "obs", frame.stamp))
         if self.policy is not None:
-            act = np.asarray(self.policy.act(obs), np.float32).reshape(-1)
+            act = self.policy.act(obs, self.rng) if self.rng is not None else self.policy.act(obs)
+            act = np.asarray(act, np.float32).reshape(-1)
             self.pub_act.publish(stamped_array(act, "action", frame.stamp))
         self.latency.append(time.perf_counter() - t0)
 

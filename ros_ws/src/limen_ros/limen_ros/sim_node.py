@@ -3,7 +3,10 @@
 Several sim nodes share the candidate stream (``limen.distributed.Claimant``), and one
 node may hold several claimants (``workers``, or ``devices`` × ``workers_per_device``),
 each with its own sandboxed worker. Work runs in threads (into the worker processes) so
-the node keeps heartbeating. For a rollout job it also publishes the trajectory per step.
+the node keeps heartbeating. For a rollout job it also publishes the trajectory per step
+(raw arrays stamped with their step, ``limen.stamps``). With ``control:=external`` it
+claims nothing and instead steps one episode on the actions a robot-side policy
+publishes, at ``rate`` Hz or in lockstep (``external_control.py``).
 """
 
 from __future__ import annotations
@@ -46,8 +49,18 @@ class Sim(Node):
         p = {name: self.declare_parameter(name, default).value for name, default in [
             ("task", ""), ("name", f"sim-{socket.gethostname()}-{os.getpid()}"),
             ("heartbeat_s", 1.0), ("claim_timeout_s", 5.0), ("out", ""), ("publish", True),
-            ("rate", 0.0), ("workers", 1), ("devices", ""), ("workers_per_device", 1)]}
+            ("rate", 0.0), ("workers", 1), ("devices", ""), ("workers_per_device", 1),
+            # control:=external steps one episode on published actions (external_control.py)
+            ("control", "jobs"), ("seed", 0), ("steps", 0), ("action_topic", ""),
+            ("resend_s", 0.5), ("interface", "")]}
         self.p = p
+        self.slots = []
+        if p["control"] == "external":
+            from limen_ros.external_control import ExternalControl
+            self.external = ExternalControl(self, p)
+            return
+        if p["control"] != "jobs":
+            raise SystemExit(f"sim: control must be jobs or external, not {p['control']!r}")
         envs = worker_envs([d for d in p["devices"].split(",") if d], p["workers"],
                            p["workers_per_device"])
         names = [p["name"]] if len(envs) == 1 else [f"{p['name']}/{i}" for i in range(len(envs))]

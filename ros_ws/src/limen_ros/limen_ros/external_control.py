@@ -1,0 +1,189 @@
+"""The ``sim`` node's external-control mode: it steps an episode on the actions a robot-side
+policy publishes, as a robot would move, instead of evaluating candidates.
+
+Each step's raw state goes out stamped (``limen.stamps``); the action for that stamp
+(``phi``'s ``phi_action``, or any Float32MultiArray on ``action_topic``; an unstamped one
+counts for the current step) is applied with :class:`limen.rollout.Episode`, the same
+stepping :func:`limen.rollout.rollout` uses. ``rate`` > 0: a step every 1/rate s on the
+action that has arrived, else the previous one again (counted ``missed``); ``rate`` 0:
+lockstep, each step waits for its action (the state is re-sent every ``resend_s``).
+At the end: the final state, then the outcome on ``/limen/status/sim`` and, with
+``out``, ``<out>/episode-<seed>.json`` and a bag of the episode (obs as φ published them,
+reward from ``interface`` if given, else 0).
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float32MultiArray, String
+
+from limen_ros._common import STATUS, STREAM_QOS, to_msg
+
+RESULT_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class ExternalControl:
+    def __init__(self, node, p: dict):
+        import jax
+        jax.config.update("jax_platforms", "cpu")
+
+        from limen.bags import Encoder, task_raw_fields, topic
+        from limen.rollout import Episode
+        from limen.task import load_task
+
+        if not p["task"]:
+            raise SystemExit("sim: control:=external needs -p task:=NAME")
+        self.node, self.p = node, p
+        self.task = task = load_task(p["task"])
+        self.episode = Episode(task, p["seed"], p["steps"] or None)
+        self.encoder = Encoder(task.name, task_raw_fields(task).keys())
+        self.dt_ns = round(task.constants.get("CTRL_DT", 0.05) * 1e9)
+        self.start_ns = time.time_ns()
+        self.actions: dict = {}  # stamp (or None) -> action values
+        self.obs: dict = {}  # stamp -> φ as published
+        self.applied, self.missed, self.resent = [], 0, 0
+        self.last_action = None
+        self.pubs: dict = {}
+        self.pub_result = node.create_publisher(String, STATUS + "/sim", RESULT_QOS)
+        node.create_subscription(Float32MultiArray, p["action_topic"] or topic(task.name, "phi_action"),
+                                 self._on_action, STREAM_QOS, raw=True)
+        node.create_subscription(Float32MultiArray, topic(task.name, "obs"), self._on_obs,
+                                 STREAM_QOS, raw=True)
+        self.stamp = self._stamp(0)
+        self._publish(self.episode.raw, self.stamp)
+        self.sent_at = time.monotonic()
+        if p["rate"] > 0:
+            node.create_timer(1.0 / p["rate"], self._tick)
+        else:
+            node.create_timer(p["resend_s"], self._resend)
+        node.get_logger().info(f"external control of {task.name} (seed {p['seed']}, "
+                               f"{'lockstep' if p['rate'] <= 0 else str(p['rate']) + ' Hz'})")
+
+    def _stamp(self, t: int) -> int:
+        return self.start_ns + t * self.dt_ns
+
+    def _publish(self, raw: dict, stamp: int) -> None:
+        from limen.bags import Trajectory
+
+        one = Trajectory({k: np.asarray(v)[None] for k, v in raw.items()},
+                         np.zeros((0, 1), np.float32), np.zeros(0), np.zeros(0), False)
+        for tp, msgtype, data in self.encoder.step(one, 0, stamp, stamped=True):
+            if tp not in self.pubs:
+                pkg, _, name = msgtype.split("/")
+                cls = getattr(importlib.import_module(f"{pkg}.msg"), name)
+                self.pubs[tp] = self.node.create_publisher(cls, tp, STREAM_QOS)
+            self.pubs[tp].publish(data)
+
+    def _on_obs(self, data: bytes):
+        from limen import cdr_decode
+
+        try:
+            values, stamp = cdr_decode.multiarray(data, "f")
+        except ValueError:
+            return
+        if stamp is not None:
+            self.obs[stamp] = values.copy()
+
+    def _on_action(self, data: bytes):
+        from limen import cdr_decode
+
+        try:
+            values, stamp = cdr_decode.multiarray(data, "f")
+        except ValueError as e:
+            self.node.get_logger().warning(f"dropped an action: {e}", throttle_duration_sec=2.0)
+            return
+        self.actions[stamp] = values.copy()
+        if self.p["rate"] <= 0 and (stamp == self.stamp or stamp is None):
+            self._advance(self.actions.pop(stamp))
+
+    def _tick(self):
+        if self.episode.done:
+            return
+        action = self.actions.pop(self.stamp, None)
+        if action is None:
+            action = self.actions.pop(None, None)
+        if action is None:
+            self.missed += 1
+            action = self.last_action if self.last_action is not None else self._zero()
+        self._advance(action)
+
+    def _zero(self):
+        return np.zeros(() if self.task.discrete else (self.task.action_dim,), np.float32)
+
+    def _resend(self):
+        if not self.episode.done and time.monotonic() - self.sent_at > self.p["resend_s"]:
+            self.resent += 1
+            self._publish(self.episode.raw, self.stamp)
+            self.sent_at = time.monotonic()
+
+    def _advance(self, action):
+        if self.episode.done:
+            return
+        try:
+            a, nxt = self.episode.step(action)
+        except ValueError as e:  # a malformed action: the robot holds still, counted
+            self.node.get_logger().warning(f"action refused: {e}", throttle_duration_sec=2.0)
+            return
+        self.last_action = action
+        self.applied.append(self.stamp)
+        self.actions = {s: v for s, v in self.actions.items() if s is None or s > self.stamp}
+        self.stamp = self._stamp(len(self.episode.actions))
+        self._publish(nxt, self.stamp)  # the final state too: T+1 raw states
+        self.sent_at = time.monotonic()
+        if self.episode.done:  # φ's last obs may still be on its way (another topic)
+            deadline = time.monotonic() + 2.0
+            self.finish_timer = self.node.create_timer(0.05, lambda: self._finish(deadline))
+
+    def _finish(self, deadline: float):
+        if time.monotonic() < deadline and not all(s in self.obs for s in self.applied):
+            return
+        self.finish_timer.cancel()
+        raw, action, metric = self.episode.outcome()
+        result = {"type": "episode", "task": self.task.name, "seed": self.p["seed"],
+                  "steps": len(action), "success": bool(metric["success"]),
+                  "metric": {k: (v.item() if hasattr(v, "item") else v) for k, v in metric.items()},
+                  "missed": self.missed, "resent": self.resent,
+                  "obs_received": sum(s in self.obs for s in self.applied)}
+        if self.p["out"]:
+            result["bag"] = self._write(raw, action, metric)
+            out = Path(self.p["out"]) / f"episode-{self.p['seed']}.json"
+            out.write_text(json.dumps({**result, "action": action.tolist()}))
+        self.pub_result.publish(to_msg(result))
+        self.node.get_logger().info(f"episode over: {json.dumps(result)}")
+        self.node.create_timer(1.0, self._exit)  # let reliable delivery finish
+
+    def _exit(self):
+        self.node.done = True
+
+    def _write(self, raw, action, metric) -> str:
+        """The episode as a LIMEN bag: obs as φ published them (zeros where none came)."""
+        from limen.bags import Trajectory, write_bag
+
+        dim = len(next(iter(self.obs.values()))) if self.obs else 1
+        obs = np.stack([self.obs.get(s, np.zeros(dim, np.float32)) for s in self.applied])
+        reward = self._rewards(raw, action)
+        path = Path(self.p["out"]) / f"episode-{self.p['seed']}"
+        traj = Trajectory(raw, obs.astype(np.float32), action, reward, bool(metric["success"]),
+                          {"candidate": "external", "seed": str(self.p["seed"])})
+        write_bag(path, traj, self.task.name, dt=self.dt_ns / 1e9, start_ns=self.start_ns)
+        return str(path)
+
+    def _rewards(self, raw, action) -> np.ndarray:
+        if not self.p["interface"]:
+            return np.zeros(len(action), np.float32)
+        from limen.program import Interface
+        from limen.rollout import interface_functions
+
+        _, reward = interface_functions(self.task, Interface.from_text(
+            Path(self.p["interface"]).read_text()))
+        s = self.task.state_from_raw
+        row = lambda t: {k: v[t] for k, v in raw.items()}  # noqa: E731
+        return np.asarray([float(reward(s(row(t)), action[t], s(row(t + 1))))
+                           for t in range(len(action))], np.float32)

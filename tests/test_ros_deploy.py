@@ -1,0 +1,72 @@
+"""The deployed loop closed over ROS: the `sim` node in external control steps an episode on
+the actions the `phi` node's policy publishes (φ and the NumPy policy from a sample
+bundle in bags/), in lockstep; the episode's outcome, actions and per-step observations
+equal the offline `limen.rollout` of the same policy, interface and seed, and the
+episode's bag re-scores with `limen score`."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy", reason="ROS 2 Jazzy wheels not installed (pip install '.[ros]')")
+pytest.importorskip("rosbags", reason="rosbags not installed (pip install '.[ros]')")
+
+from ros_nodes import Nodes, build_workspace  # noqa: E402
+
+SAMPLES = Path(__file__).resolve().parent.parent / "bags"
+DOMAIN = 190 + os.getpid() % 40
+
+
+@pytest.fixture(scope="module")
+def ros_env(tmp_path_factory):
+    return build_workspace(tmp_path_factory.mktemp("ros_ws"))
+
+
+@pytest.mark.parametrize("bundle,seed", [("gridworld-easy-c0000", 0), ("go1-push-c0000", 3)])
+def test_sim_phi_and_policy_close_the_loop_as_the_offline_rollout(ros_env, tmp_path, bundle, seed):
+    from limen.bags import read_bag
+    from limen.policy import load_policy
+    from limen.program import Interface
+    from limen.rollout import rollout
+    from limen.task import load_task
+
+    policy_dir = SAMPLES / bundle / "policy"
+    task = load_task(read_bag(SAMPLES / bundle / "bag").meta["task"])
+    if task.family == "mujoco":
+        pytest.importorskip("mujoco", reason="MuJoCo extra not installed (pip install '.[mujoco]')")
+    policy = load_policy(policy_dir)
+    offline = rollout(task, Interface.from_text(policy.interface_source), policy, seed=seed)
+
+    nodes = Nodes(ros_env, DOMAIN + len(bundle) % 7, tmp_path)
+    iface = str(policy_dir / "interface.py")
+    try:
+        phi = nodes.start("phi", "phi", task=task.name, interface=iface, policy=str(policy_dir),
+                          seed=seed)
+        sim = nodes.start("sim", "sim", control="external", task=task.name, seed=seed,
+                          out=str(tmp_path), interface=iface)
+        sim.wait(240)
+        assert sim.returncode == 0, nodes.log("sim")[-3000:]
+        assert phi.poll() is None, nodes.log("phi")[-3000:]
+    finally:
+        nodes.close()
+    episode = json.loads((tmp_path / f"episode-{seed}.json").read_text())
+    assert episode["steps"] == len(offline.action) and episode["success"] == offline.success
+    assert episode["missed"] == 0 and episode["obs_received"] == episode["steps"]
+    np.testing.assert_array_equal(np.asarray(episode["action"]).reshape(offline.action.shape),
+                                  offline.action)
+    live = read_bag(episode["bag"])  # the sim's record: its raw states, φ as published
+    np.testing.assert_array_equal(live.obs, offline.obs)
+    for k, v in offline.raw.items():
+        np.testing.assert_allclose(live.raw[k], v, err_msg=k)
+    np.testing.assert_allclose(live.reward, offline.reward, atol=1e-6)
+    out = subprocess.run([sys.executable, "-m", "limen.cli", "score", episode["bag"],
+                          "--interface", iface, "--json"],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stdout + out.stderr
+    score = json.loads(out.stdout)
+    assert score["match"] and score["success"] == offline.success
