@@ -14,6 +14,7 @@ import argparse
 import json
 import os
 import platform
+import signal
 import sys
 import tempfile
 import time
@@ -110,9 +111,10 @@ def raw_messages(task):
     return out
 
 
-def phi_figures(task, base, nodes, frames, seconds, rates):
+def phi_figures(task, base, nodes, frames, seconds, rates, policy=None):
     """Start phi on the task's default interface; offer frames one at a time (latency
-    at rest), then at each rate; every observation is matched to its frame's stamp."""
+    at rest), then at each rate; every observation is matched to its frame's stamp.
+    With ``policy`` (a policy folder) the latency is to phi's action (``phi_action``)."""
     import rclpy
     from rclpy.experimental import EventsExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -128,7 +130,8 @@ def phi_figures(task, base, nodes, frames, seconds, rates):
 
     def on_obs(m):
         got[stamp_of([m.layout.dim[-1].label])] = time.perf_counter()
-    node.create_subscription(Float32MultiArray, topic(task.name, "obs"), on_obs, qos)
+    out = "obs" if policy is None else "phi_action"
+    node.create_subscription(Float32MultiArray, topic(task.name, out), on_obs, qos)
     node.create_subscription(String, "/limen/status/phi", lambda m: status.append(m.data), 10)
     msgs = raw_messages(task)
     pubs = [node.create_publisher(cls, tp, qos) for tp, cls, _, _ in msgs]
@@ -159,8 +162,9 @@ def phi_figures(task, base, nodes, frames, seconds, rates):
         return out
 
     try:
-        phi = nodes.start(f"phi_{label}", "phi", task=task.name,
-                    interface=str(interface_file(task, base / f"{label}.py")))
+        iface = interface_file(task, base / f"{label}.py")
+        extra = {"policy": policy} if policy else {}
+        phi = nodes.start(f"phi_{label}", "phi", task=task.name, interface=str(iface), **extra)
         nodes.wait_log(f"phi_{label}", "raw fields", 300)
         deadline = time.monotonic() + 60  # discovery
         while not wait(lambda: got, 0.2) and time.monotonic() < deadline:
@@ -196,6 +200,9 @@ def phi_figures(task, base, nodes, frames, seconds, rates):
     finally:
         ex.shutdown()
         node.destroy_node()
+        if f"phi_{label}" in nodes.procs:  # the next run starts its own
+            nodes.kill(f"phi_{label}", signal.SIGTERM)
+            del nodes.procs[f"phi_{label}"]
 
 
 def main():
@@ -206,6 +213,8 @@ def main():
     ap.add_argument("--rates", default="200,500,1000")
     ap.add_argument("--bag-steps", type=int, default=2000)
     ap.add_argument("--bags-only", action="store_true", help="the bag figures alone, no ROS build")
+    ap.add_argument("--policy", default="", help="a Go1 policy folder: also measure raw state "
+                    "-> phi's action (e.g. bags/go1-push-c0000/policy)")
     args = ap.parse_args()
 
     import rclpy
@@ -227,6 +236,10 @@ def main():
             results[f"phi_{name}"] = phi_figures(
                 load_task(name), base, nodes, args.frames, args.seconds,
                 [float(r) for r in args.rates.split(",")])
+        if args.policy:
+            results["go1_action"] = phi_figures(
+                load_task("go1-push"), base, nodes, args.frames, args.seconds,
+                [float(r) for r in args.rates.split(",")], str(Path(args.policy).resolve()))
     finally:
         nodes.close()
         rclpy.shutdown()

@@ -13,17 +13,22 @@ tens of microseconds per message, and a Go1 frame is 15 messages.
 
 from __future__ import annotations
 
+import os
 import time
 from collections import deque
 
-import numpy as np
-from rclpy.node import Node
-from sensor_msgs.msg import JointState
-from std_msgs.msg import (Float32MultiArray, Float64MultiArray, Int32MultiArray,
-                          MultiArrayDimension, String)
+# One BLAS thread: the policy's small matmuls gain nothing from more, and a second
+# thread spin-waiting costs a loaded core (set before NumPy loads OpenBLAS).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from limen import cdr_decode
-from limen_ros._common import STATUS, STREAM_QOS, run, to_msg
+import numpy as np  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import (Float32MultiArray, Float64MultiArray,  # noqa: E402
+                          Int32MultiArray, MultiArrayDimension, String)
+
+from limen import cdr_decode  # noqa: E402
+from limen_ros._common import STATUS, STREAM_QOS, run, to_msg  # noqa: E402
 
 
 def stamped_array(values: np.ndarray, label: str, stamp) -> Float32MultiArray:
