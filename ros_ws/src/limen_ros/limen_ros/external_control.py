@@ -4,9 +4,10 @@ policy publishes, as a robot would move, instead of evaluating candidates.
 Each step's raw state goes out stamped (``limen.stamps``); the action for that stamp
 (``phi``'s ``phi_action``, or any Float32MultiArray on ``action_topic``; an unstamped one
 counts for the current step) is applied with :class:`limen.rollout.Episode`, the same
-stepping :func:`limen.rollout.rollout` uses. ``rate`` > 0: a step every 1/rate s on the
-action that has arrived, else the previous one again (counted ``missed``); ``rate`` 0:
-lockstep, each step waits for its action (the state is re-sent every ``resend_s``).
+stepping :func:`limen.rollout.rollout` uses. ``rate`` > 0: once the first action has come, a step
+every 1/rate s on the action that has arrived, else the previous one again (counted
+``missed``); ``rate`` 0: lockstep, each step waits for its action. A state not yet
+answered is re-sent every ``resend_s`` (discovery may lose the first).
 At the end: the final state, then the outcome on ``/limen/status/sim`` and, with
 ``out``, ``<out>/episode-<seed>.json`` and a bag of the episode (obs as φ published them,
 reward from ``interface`` if given, else 0).
@@ -59,10 +60,7 @@ class ExternalControl:
         self.stamp = self._stamp(0)
         self._publish(self.episode.raw, self.stamp)
         self.sent_at = time.monotonic()
-        if p["rate"] > 0:
-            node.create_timer(1.0 / p["rate"], self._tick)
-        else:
-            node.create_timer(p["resend_s"], self._resend)
+        node.create_timer(p["resend_s"], self._resend)
         node.get_logger().info(f"external control of {task.name} (seed {p['seed']}, "
                                f"{'lockstep' if p['rate'] <= 0 else str(p['rate']) + ' Hz'})")
 
@@ -100,8 +98,11 @@ class ExternalControl:
             self.node.get_logger().warning(f"dropped an action: {e}", throttle_duration_sec=2.0)
             return
         self.actions[stamp] = values.copy()
-        if self.p["rate"] <= 0 and (stamp == self.stamp or stamp is None):
+        first = not self.episode.actions
+        if (self.p["rate"] <= 0 or first) and (stamp == self.stamp or stamp is None):
             self._advance(self.actions.pop(stamp))
+            if self.p["rate"] > 0 and first:  # the control clock starts with the first action
+                self.node.create_timer(1.0 / self.p["rate"], self._tick)
 
     def _tick(self):
         if self.episode.done:
@@ -118,6 +119,8 @@ class ExternalControl:
         return np.zeros(() if self.task.discrete else (self.task.action_dim,), np.float32)
 
     def _resend(self):
+        if self.p["rate"] > 0 and self.episode.actions:
+            return  # on the clock: a late action is a missed step, not a re-send
         if not self.episode.done and time.monotonic() - self.sent_at > self.p["resend_s"]:
             self.resent += 1
             self._publish(self.episode.raw, self.stamp)
