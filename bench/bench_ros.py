@@ -72,6 +72,25 @@ def cpu_s(pid: int, thread: int | None = None) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def frame_message(task):
+    """The task's first raw state as one raw_frame message (limen.raw_frame)."""
+    import jax
+    from std_msgs.msg import Float64MultiArray
+
+    from limen import raw_frame
+    from limen.bags import task_raw_fields, topic
+    from limen.phi import FrameLayout
+
+    layout = FrameLayout(task_raw_fields(task))
+    raw = task.raw_from_state(task.reset(jax.random.key(0)))
+    b = bytearray(raw_frame.encode(layout, raw, 0))
+    at = raw_frame.FrameReader(layout).at
+
+    def patch(b, ns):
+        b[at:at + 19] = f"{ns:019d}".encode()
+    return [(topic(task.name, raw_frame.TOPIC), Float64MultiArray, b, patch)]
+
+
 def raw_messages(task):
     """The task's first raw state as stamped CDR messages (topic, type, bytes) and, per
     message, a function that patches a new stamp into the bytes."""
@@ -111,7 +130,8 @@ def raw_messages(task):
     return out
 
 
-def phi_figures(task, base, nodes, frames, seconds, rates, policy=None):
+def phi_figures(task, base, nodes, frames, seconds, rates, policy=None, packed=False,
+                rt_priority=0):
     """Start phi on the task's default interface; offer frames one at a time (latency
     at rest), then at each rate; every observation is matched to its frame's stamp.
     With ``policy`` (a policy folder) the latency is to phi's action (``phi_action``)."""
@@ -133,7 +153,7 @@ def phi_figures(task, base, nodes, frames, seconds, rates, policy=None):
     out = "obs" if policy is None else "phi_action"
     node.create_subscription(Float32MultiArray, topic(task.name, out), on_obs, qos)
     node.create_subscription(String, "/limen/status/phi", lambda m: status.append(m.data), 10)
-    msgs = raw_messages(task)
+    msgs = frame_message(task) if packed else raw_messages(task)
     pubs = [node.create_publisher(cls, tp, qos) for tp, cls, _, _ in msgs]
     ex = EventsExecutor()  # spun here, one thread: publishing from a second deadlocks it
     ex.add_node(node)
@@ -164,6 +184,10 @@ def phi_figures(task, base, nodes, frames, seconds, rates, policy=None):
     try:
         iface = interface_file(task, base / f"{label}.py")
         extra = {"policy": policy} if policy else {}
+        if packed:
+            extra["input"] = "frame"
+        if rt_priority:
+            extra["rt_priority"] = rt_priority
         phi = nodes.start(f"phi_{label}", "phi", task=task.name, interface=str(iface), **extra)
         nodes.wait_log(f"phi_{label}", "raw fields", 300)
         deadline = time.monotonic() + 60  # discovery
@@ -215,6 +239,10 @@ def main():
     ap.add_argument("--bags-only", action="store_true", help="the bag figures alone, no ROS build")
     ap.add_argument("--policy", default="", help="a Go1 policy folder: also measure raw state "
                     "-> phi's action (e.g. bags/go1-push-c0000/policy)")
+    ap.add_argument("--rt-priority", type=int, default=0, help="with --frame: again with "
+                    "phi's callbacks on SCHED_FIFO at this priority (needs CAP_SYS_NICE)")
+    ap.add_argument("--frame", action="store_true", help="also Go1 as one raw_frame message "
+                    "a step (limen.raw_frame, phi -p input:=frame)")
     args = ap.parse_args()
 
     import rclpy
@@ -236,6 +264,15 @@ def main():
             results[f"phi_{name}"] = phi_figures(
                 load_task(name), base, nodes, args.frames, args.seconds,
                 [float(r) for r in args.rates.split(",")])
+        if args.frame:
+            results["phi_go1-push_raw_frame"] = phi_figures(
+                load_task("go1-push"), base, nodes, args.frames, args.seconds,
+                [float(r) for r in args.rates.split(",")], packed=True)
+            if args.rt_priority:
+                results["phi_go1-push_raw_frame_rt"] = phi_figures(
+                    load_task("go1-push"), base, nodes, args.frames, args.seconds,
+                    [float(r) for r in args.rates.split(",")], packed=True,
+                    rt_priority=args.rt_priority)
         if args.policy:
             results["go1_action"] = phi_figures(
                 load_task("go1-push"), base, nodes, args.frames, args.seconds,
@@ -243,10 +280,12 @@ def main():
     finally:
         nodes.close()
         rclpy.shutdown()
-    go1 = results.get("phi_go1-push", {}).get("rates", {}).get("1000")
-    if go1:
-        results["target_go1_1khz"] = {"p99_ms": go1.get("p99_ms"), "dropped": go1["dropped"],
-                                      "met": go1["dropped"] == 0 and go1.get("p99_ms", 9) < 1.0}
+    for key in [k for k in results if k.startswith("phi_go1-push")]:
+        go1 = results[key].get("rates", {}).get("1000")
+        if go1:
+            results[f"target_1khz_{key}"] = {
+                "p99_ms": go1.get("p99_ms"), "dropped": go1["dropped"],
+                "met": go1["dropped"] == 0 and go1.get("p99_ms", 9) < 1.0}
     print(json.dumps(results, indent=2))
 
 

@@ -103,3 +103,22 @@ def test_stamped_cdr_decodes_with_rosbags_and_our_reader():
     for bad in (b"", b"\x00\x01\x00\x00\x05", js[:20], b"\x07\x07\x00\x00" + js[4:]):
         with pytest.raises(ValueError):
             cdr_decode.joint_state(bad)
+
+
+def test_raw_frame_round_trips_and_refuses_other_frames():
+    from limen import raw_frame
+
+    layout = FrameLayout(FIELDS)
+    raw = {"qpos": np.array([1.5, -2.0, 3.0]), "step": np.int32(7),
+           "grid": np.array([[1, 2], [3, 255]], np.uint8)}
+    reader = raw_frame.FrameReader(layout)
+    bufs, stamp = reader.read(raw_frame.encode(layout, raw, 1_700_000_000_000_000_123))
+    assert stamp == 1_700_000_000_000_000_123
+    assert all(np.array_equal(layout.unpack(bufs)[k], v) for k, v in raw.items())
+    with pytest.raises(ValueError, match="NaN or inf in qpos"):
+        reader.read(raw_frame.encode(layout, {**raw, "qpos": np.array([1.0, np.nan, 0])}, 1))
+    other = FrameLayout({**FIELDS, "step": ((2,), np.dtype("int32"))})
+    with pytest.raises(ValueError, match="not this task's raw frame"):
+        reader.read(raw_frame.encode(other, {**raw, "step": np.arange(2)}, 1))
+    with pytest.raises(ValueError):
+        reader.read(b"\x00\x01\x00\x00")

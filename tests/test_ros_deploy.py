@@ -1,8 +1,9 @@
 """The deployed loop closed over ROS: the `sim` node in external control steps an episode on
 the actions the `phi` node's policy publishes (φ and the NumPy policy from a sample
-bundle in bags/), in lockstep or at a control rate; the episode's outcome, actions and
-per-step observations equal the offline `limen.rollout` of the same policy, interface
-and seed, and the episode's bag re-scores with `limen score`."""
+bundle in bags/), in lockstep or at a control rate, field by field or one raw_frame
+message a step; the episode's outcome, actions and per-step observations equal the
+offline `limen.rollout` of the same policy, interface and seed, and the episode's bag
+re-scores with `limen score`."""
 
 import json
 import os
@@ -27,11 +28,12 @@ def ros_env(tmp_path_factory):
     return build_workspace(tmp_path_factory.mktemp("ros_ws"))
 
 
-@pytest.mark.parametrize("bundle,seed,rate", [("gridworld-easy-c0000", 0, 0.0),
-                                              ("gridworld-easy-c0000", 0, 20.0),
-                                              ("go1-push-c0000", 3, 0.0)])
+@pytest.mark.parametrize("bundle,seed,rate,packed", [("gridworld-easy-c0000", 0, 0.0, False),
+                                                     ("gridworld-easy-c0000", 0, 20.0, False),
+                                                     ("go1-push-c0000", 3, 0.0, False),
+                                                     ("go1-push-c0000", 3, 20.0, True)])
 def test_sim_phi_and_policy_close_the_loop_as_the_offline_rollout(ros_env, tmp_path, bundle, seed,
-                                                                 rate):
+                                                                 rate, packed):
     from limen.bags import read_bag
     from limen.policy import load_policy
     from limen.program import Interface
@@ -49,9 +51,10 @@ def test_sim_phi_and_policy_close_the_loop_as_the_offline_rollout(ros_env, tmp_p
     iface = str(policy_dir / "interface.py")
     try:
         phi = nodes.start("phi", "phi", task=task.name, interface=iface, policy=str(policy_dir),
-                          seed=seed)
+                          seed=seed, input="frame" if packed else "fields")
         sim = nodes.start("sim", "sim", control="external", task=task.name, seed=seed,
-                          out=str(tmp_path), interface=iface, rate=rate)  # 0: lockstep
+                          out=str(tmp_path), interface=iface, rate=rate,  # 0: lockstep
+                          raw_frame=packed)
         sim.wait(240)
         assert sim.returncode == 0, nodes.log("sim")[-3000:]
         assert phi.poll() is None, nodes.log("phi")[-3000:]

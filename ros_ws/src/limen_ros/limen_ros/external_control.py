@@ -8,7 +8,8 @@ stepping :func:`limen.rollout.rollout` uses. ``rate`` > 0: once the first action
 every 1/rate s on the action that has arrived, else the previous one again (counted
 ``missed``); ``rate`` 0: lockstep, each step waits for its action. A state not yet
 answered is re-sent every ``resend_s`` (discovery may lose the first).
-At the end: the final state, then the outcome on ``/limen/status/sim`` and, with
+With ``raw_frame`` each state also goes out as one message (``limen.raw_frame``, for
+``phi -p input:=frame``). At the end: the final state, then the outcome on ``/limen/status/sim`` and, with
 ``out``, ``<out>/episode-<seed>.json`` and a bag of the episode (obs as φ published them,
 reward from ``interface`` if given, else 0).
 """
@@ -22,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from std_msgs.msg import Float32MultiArray, String
+from std_msgs.msg import Float32MultiArray, Float64MultiArray, String
 
 from limen_ros._common import STATUS, STREAM_QOS, to_msg
 
@@ -45,6 +46,12 @@ class ExternalControl:
         self.task = task = load_task(p["task"])
         self.episode = Episode(task, p["seed"], p["steps"] or None)
         self.encoder = Encoder(task.name, task_raw_fields(task).keys())
+        self.frame = None  # raw_frame:=true: each state also as one message (limen.raw_frame)
+        if p["raw_frame"]:
+            from limen import raw_frame
+            from limen.phi import FrameLayout
+            self.frame = (raw_frame, FrameLayout(task_raw_fields(task)), node.create_publisher(
+                Float64MultiArray, topic(task.name, raw_frame.TOPIC), STREAM_QOS))
         self.dt_ns = round(task.constants.get("CTRL_DT", 0.05) * 1e9)
         self.start_ns = time.time_ns()
         self.actions: dict = {}  # stamp (or None) -> action values
@@ -78,6 +85,9 @@ class ExternalControl:
                 cls = getattr(importlib.import_module(f"{pkg}.msg"), name)
                 self.pubs[tp] = self.node.create_publisher(cls, tp, STREAM_QOS)
             self.pubs[tp].publish(data)
+        if self.frame is not None:
+            module, layout, pub = self.frame
+            pub.publish(module.encode(layout, raw, stamp))
 
     def _on_obs(self, data: bytes):
         from limen import cdr_decode

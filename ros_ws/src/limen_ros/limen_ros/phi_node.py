@@ -25,24 +25,17 @@ import numpy as np  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import (Float32MultiArray, Float64MultiArray,  # noqa: E402
-                          Int32MultiArray, MultiArrayDimension, String)
+                          Int32MultiArray, String)
 
 from limen import cdr_decode  # noqa: E402
 from limen_ros._common import STATUS, STREAM_QOS, run, to_msg  # noqa: E402
 
 
-def stamped_array(values: np.ndarray, label: str, stamp) -> Float32MultiArray:
-    """A float32 vector with its layout dim and, when known, the step stamp's dim."""
-    from limen.stamps import stamp_label
-
-    msg = Float32MultiArray()
-    msg.data = values  # a float32 ndarray is taken as is
-    n = len(values)
-    dims = [MultiArrayDimension(label=label, size=n, stride=n)]
-    if stamp is not None:
-        dims.append(MultiArrayDimension(label=stamp_label(stamp), size=1, stride=1))
-    msg.layout.dim = dims
-    return msg
+def stamped_array(values: np.ndarray, label: str, stamp) -> bytes:
+    """A float32 vector's Float32MultiArray CDR (its layout dim and, when known, the step
+    stamp's), built without a message object."""
+    from limen import cdr
+    return cdr.multiarray(label, values, np.float32, stamp)
 
 
 class Phi(Node):
@@ -58,12 +51,20 @@ class Phi(Node):
         p = {name: self.declare_parameter(name, default).value for name, default in [
             ("task", "gridworld-easy"), ("interface", ""), ("policy", ""), ("obs_topic", ""),
             ("max_skew_s", 0.5), ("warn_period_s", 2.0), ("sync", "stamp"),
-            ("executor", "events"), ("sample", "auto"), ("seed", 0)]}
+            ("executor", "events"), ("sample", "auto"), ("seed", 0), ("input", "fields"),
+            ("rt_priority", 0)]}
         if not p["interface"]:
             raise SystemExit("phi: set -p interface:=runs/NAME/best_interface.py")
         if p["sync"] not in ("stamp", "arrival"):
             raise SystemExit(f"phi: sync must be stamp or arrival, not {p['sync']!r}")
+        if p["input"] not in ("fields", "frame"):
+            raise SystemExit(f"phi: input must be fields or frame, not {p['input']!r}")
         self.executor_kind = p["executor"]
+        if p["rt_priority"] > 0:  # the callbacks' thread on SCHED_FIFO, as control loops run
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(p["rt_priority"]))
+            except (OSError, AttributeError) as e:
+                self.get_logger().warning(f"rt_priority refused ({e}): normal scheduling")
         task = load_task(p["task"])
         self.fields = task_raw_fields(task)
         self.assembler = FrameAssembler(self.fields, p["max_skew_s"])
@@ -84,11 +85,16 @@ class Phi(Node):
         self.pub_status = self.create_publisher(String, STATUS + "/phi", 10)
         # raw=True: the callbacks get CDR bytes and decode them (limen.cdr_decode), far
         # cheaper than rclpy's message objects
-        if "qpos" in self.fields:
+        if p["input"] == "frame":  # one message a step (limen.raw_frame)
+            from limen.raw_frame import TOPIC, FrameReader
+            self.reader = FrameReader(self.assembler.layout)
+            self.create_subscription(Float64MultiArray, topic(task.name, TOPIC), self._on_frame,
+                                     STREAM_QOS, raw=True)
+        elif "qpos" in self.fields:
             self.create_subscription(JointState, raw_field_topic(task.name, "qpos"),
                                      self._on_joints, STREAM_QOS, raw=True)
         for name, (_, dtype) in self.fields.items():
-            if name in JOINT_FIELDS:
+            if name in JOINT_FIELDS or p["input"] == "frame":
                 continue
             kind, wire = (Float64MultiArray, "d") if dtype.kind == "f" else (Int32MultiArray, "i")
             self.create_subscription(kind, raw_field_topic(task.name, name),
@@ -134,24 +140,42 @@ class Phi(Node):
             self.last_warn = now
             self.get_logger().warning(f"dropped input ({why}); counts {self.assembler.counts}")
 
+    def _on_frame(self, data: bytes):
+        t0, counts = time.perf_counter(), self.assembler.counts
+        try:
+            buffers, stamp = self.reader.read(data)
+        except ValueError as e:
+            key = "nonfinite" if "NaN" in str(e) else "undecodable"
+            counts[key] = counts.get(key, 0) + 1
+            return self._warn(f"raw_frame: {e}")
+        last = self.assembler.last_stamp
+        if last is not None and stamp <= last:
+            counts["late"] += 1
+            return self._warn(f"raw_frame: late (stamp {stamp}, last frame {last})")
+        self.assembler.last_stamp = stamp
+        counts["frames"] += 1
+        self._emit(buffers, stamp, t0)
+
     def _on_field(self, name, data, stamp=None):
         t0 = time.perf_counter()
         frame, why = self.assembler.add(name, data, time.monotonic(), stamp)
         if why:
             self._warn(why)
-        if frame is None:
-            return
+        if frame is not None:
+            self._emit(frame.buffers, frame.stamp, t0)
+
+    def _emit(self, buffers, stamp, t0):
         try:
-            obs = self.phi(frame.buffers)
+            obs = self.phi(buffers)
         except Exception as e:  # φ failing on odd (but well-formed) input: drop the frame
             self.assembler.counts["phi_error"] = self.assembler.counts.get("phi_error", 0) + 1
             self._warn(f"φ raised {type(e).__name__}: {e}")
             return
-        self.pub_obs.publish(stamped_array(obs, "obs", frame.stamp))
+        self.pub_obs.publish(stamped_array(obs, "obs", stamp))
         if self.policy is not None:
             act = self.policy.act(obs, self.rng) if self.rng is not None else self.policy.act(obs)
             act = np.asarray(act, np.float32).reshape(-1)
-            self.pub_act.publish(stamped_array(act, "action", frame.stamp))
+            self.pub_act.publish(stamped_array(act, "action", stamp))
         self.latency.append(time.perf_counter() - t0)
 
 
