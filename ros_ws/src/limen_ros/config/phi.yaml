@@ -8,3 +8,9 @@ limen_phi:
     obs_topic: ""           # "" /limen/<task>/obs
     max_skew_s: 0.5         # a frame's fields must arrive within this
     warn_period_s: 2.0      # at most one dropped-input warning per period
+    sync: stamp             # frames by step stamp (unstamped input by arrival); arrival: ignore stamps
+    input: fields           # one topic per raw field; frame: /limen/<task>/raw_frame, one message a step
+    sample: auto            # draw discrete actions (auto: for discrete tasks), as limen.rollout does
+    seed: 0                 # ... from this seed
+    executor: events        # rclpy's EventsExecutor; anything else the default executor
+    rt_priority: 0          # > 0: the callbacks on SCHED_FIFO at this priority

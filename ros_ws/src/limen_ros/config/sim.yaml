@@ -12,3 +12,11 @@
     out: ""                 # where rollout bags go; "" the run directory the job names
     publish: true           # publish a rollout per step on /limen/<task>/...
     rate: 0.0               # rollout steps per second when publishing; 0 as fast as possible
+                            # (control external: the control rate; 0 lockstep)
+    control: jobs           # external: step one episode on published actions, claim nothing
+    seed: 0                 # external: the episode's seed
+    steps: 0                # external: at most this many steps; 0 the task's limit
+    action_topic: ""        # external: "" /limen/<task>/phi_action
+    resend_s: 0.5           # external: re-send a state not yet answered
+    interface: ""           # external: R for the episode's bag (with out)
+    raw_frame: false        # external: each state also as one /limen/<task>/raw_frame message
