@@ -148,6 +148,7 @@ class FrameAssembler:
     """
 
     MAX_PENDING = 32  # stamps in flight (topics may lag one another); more push out the oldest
+    CLOCK_RESET_NS = 10**9
 
     def __init__(self, fields: dict, max_skew_s: float = 0.5):
         self.fields = fields  # name -> (shape, dtype)
@@ -158,7 +159,8 @@ class FrameAssembler:
         self.last_stamp = None
         self.next_expiry = math.inf  # no field waits past this (monotonic s)
         self.counts = {"frames": 0, "bad_length": 0, "nonfinite": 0, "stale": 0,
-                       "superseded": 0, "unknown": 0, "late": 0, "incomplete": 0}
+                       "superseded": 0, "unknown": 0, "late": 0, "incomplete": 0,
+                       "clock_reset": 0}
 
     def add(self, name: str, values, now: float, stamp: int | None = None):
         """Returns (Frame or None, why something was dropped or None)."""
@@ -174,8 +176,7 @@ class FrameAssembler:
         if v.dtype.kind == "f" and not np.isfinite(v).all():
             self.counts["nonfinite"] += 1
             return None, f"{name}: NaN or inf"
-        if stamp is not None and self.last_stamp is not None and stamp <= self.last_stamp:
-            self.counts["late"] += 1
+        if self.late(stamp):
             return None, f"{name}: late (stamp {stamp}, last frame {self.last_stamp})"
         pending = self.pending
         p = pending.get(stamp)
@@ -206,6 +207,21 @@ class FrameAssembler:
             self.next_expiry = math.inf
         self.counts["frames"] += 1
         return Frame(self.layout, p.buffers, stamp), why
+
+    def late(self, stamp) -> bool:
+        """Is ``stamp`` at or before the last frame's (counted)? A stamp more than
+        ``CLOCK_RESET_NS`` before it means the publisher's clock restarted (a new run, sim
+        time from 0): counted as ``clock_reset``, and assembly starts over."""
+        last = self.last_stamp
+        if stamp is None or last is None or stamp > last:
+            return False
+        if last - stamp > self.CLOCK_RESET_NS:
+            self.counts["clock_reset"] += 1
+            self.last_stamp = None
+            self.pending = {k: p for k, p in self.pending.items() if k is None}
+            return False
+        self.counts["late"] += 1
+        return True
 
     def _expire(self, now: float) -> str | None:
         stale, oldest = [], math.inf

@@ -199,4 +199,5 @@ def test_frame_assembler_drops_bad_input_and_keeps_going():
     assert why is None and frame["step"].shape == () and int(frame["step"]) == 4
     assert frame["qpos"].tolist() == [1, 2, 3]
     assert f.counts == {"frames": 1, "bad_length": 1, "nonfinite": 1, "stale": 1,
-                        "superseded": 0, "unknown": 1, "late": 0, "incomplete": 0}
+                        "superseded": 0, "unknown": 1, "late": 0, "incomplete": 0,
+                        "clock_reset": 0}

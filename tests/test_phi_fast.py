@@ -122,3 +122,11 @@ def test_raw_frame_round_trips_and_refuses_other_frames():
         reader.read(raw_frame.encode(other, {**raw, "step": np.arange(2)}, 1))
     with pytest.raises(ValueError):
         reader.read(b"\x00\x01\x00\x00")
+
+
+def test_a_publisher_clock_that_restarts_is_followed_not_dropped_forever():
+    f = FrameAssembler({"step": ((), np.dtype("int32"))})
+    assert f.add("step", [1], 0.0, stamp=50 * 10**9)[0].stamp == 50 * 10**9
+    assert f.add("step", [2], 0.0, stamp=50 * 10**9 - 10**6)[1].startswith("step: late")
+    frame, _ = f.add("step", [3], 0.0, stamp=10**6)  # sim time from 0 again: a new run
+    assert frame.stamp == 10**6 and f.counts["clock_reset"] == 1 and f.counts["late"] == 1

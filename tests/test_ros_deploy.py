@@ -20,7 +20,7 @@ pytest.importorskip("rosbags", reason="rosbags not installed (pip install '.[ros
 from ros_nodes import Nodes, build_workspace  # noqa: E402
 
 SAMPLES = Path(__file__).resolve().parent.parent / "bags"
-DOMAIN = 190 + os.getpid() % 40
+DOMAIN = 190 + os.getpid() % 20  # + up to 6 per test: Fast DDS takes ids up to 232
 
 
 @pytest.fixture(scope="module")

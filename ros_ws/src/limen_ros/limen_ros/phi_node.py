@@ -148,10 +148,9 @@ class Phi(Node):
             key = "nonfinite" if "NaN" in str(e) else "undecodable"
             counts[key] = counts.get(key, 0) + 1
             return self._warn(f"raw_frame: {e}")
-        last = self.assembler.last_stamp
-        if last is not None and stamp <= last:
-            counts["late"] += 1
-            return self._warn(f"raw_frame: late (stamp {stamp}, last frame {last})")
+        if self.assembler.late(stamp):
+            return self._warn(f"raw_frame: late (stamp {stamp}, last frame "
+                              f"{self.assembler.last_stamp})")
         self.assembler.last_stamp = stamp
         counts["frames"] += 1
         self._emit(buffers, stamp, t0)
