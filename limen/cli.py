@@ -234,6 +234,7 @@ def cmd_eval(args) -> int:
         print(f"re-training at {args.longer:g}x the budget ({budget.full_steps:,} steps per "
               f"seed) on fresh seeds: jax.random.split(jax.random.key({seed}), "
               f"{budget.seeds}) (the run's were key({args.seed}))", flush=True)
+    policy_dir = str(Path(args.policy).resolve()) if args.policy else None
     if not args.no_sandbox:
         from limen.sandbox import Limits, Worker
         from limen.task import worker_env
@@ -241,7 +242,8 @@ def cmd_eval(args) -> int:
         with Worker(Limits(args.seconds, args.memory_mb), env=worker_env(task)) as w:
             out = w.run("limen.evolve:evaluate_job",
                         {"task": args.task, "observation": text, "reward": reward,
-                         "budget": overrides, "ppo": ppo, "seed": seed})
+                         "budget": overrides, "ppo": ppo, "seed": seed,
+                         "policy_dir": policy_dir})
         if not out.ok:
             print(f"error: training failed in the sandbox ({out.kind}): {out.error}",
                   file=sys.stderr)
@@ -249,7 +251,7 @@ def cmd_eval(args) -> int:
         result = out.value
     else:
         result = evaluate_interface(task, Interface(text, reward), budget,
-                                    config_for(task, **ppo), seed=seed)
+                                    config_for(task, **ppo), seed=seed, policy_dir=policy_dir)
     annotate(result)
     if args.json:
         print(json.dumps(result))
@@ -268,6 +270,9 @@ def cmd_eval(args) -> int:
               f"compile {t.get('compile_s', 0):.1f}s, run {t.get('run_s', 0):.1f}s")
         for note in result["notes"]:
             print(f"note: {note}")
+        if result.get("policy"):
+            print(f"policy of the best seed saved to {result['policy']} (interface.py, "
+                  "policy.npz, policy.json: the bundle the phi node's policy parameter takes)")
         hacked = describe(result.get("hacking"))
         if hacked:
             print(f"warning: possible reward hacking: {hacked}")
@@ -505,6 +510,8 @@ def main(argv=None) -> int:
                    help="run in this process instead of a limited worker (trusted code only)")
     v.add_argument("--seconds", type=float, default=900.0)
     v.add_argument("--memory-mb", type=int, default=8192)
+    v.add_argument("--policy", default=None, metavar="DIR",
+                   help="save the best seed's policy and the interface there (for deployment)")
     v.add_argument("--longer", type=float, default=None, metavar="F",
                    help="re-train at F times the budget on fresh seeds (checks for a collapse)")
     _add_ppo_flag(v)

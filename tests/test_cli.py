@@ -43,9 +43,16 @@ def test_eval_trains_and_scores_an_exported_interface(tmp_path, easy):
     f = tmp_path / "default.py"
     f.write_text(combine(Interface(easy.default_observation, easy.default_reward), "default"))
     flags = [f"--{k.replace('_', '-')}={v}" for k, v in TINY.items()]
-    r = limen("eval", "--task", "gridworld-easy", "--interface", str(f), *flags)
+    r = limen("eval", "--task", "gridworld-easy", "--interface", str(f), *flags,
+              "--policy", str(tmp_path / "bundle"))
     assert r.returncode == 0, r.stderr
     assert "gridworld-easy: success" in r.stdout and "obs dim 98" in r.stdout
+    # the exported bundle is one the robot side loads: interface and a NumPy actor
+    from limen.policy import load_policy
+
+    policy = load_policy(tmp_path / "bundle")
+    assert policy.obs_dim == 98 and "def get_observation" in policy.interface_source
+    assert f"saved to {tmp_path / 'bundle'}" in r.stdout
 
 
 def test_tasks_lists_the_three_gridworlds():
