@@ -8,7 +8,9 @@ threshold that still passes every candidate the full budget ranks well (final su
 >= KEEP x the best's), how many of the others it would have stopped, and the share of
 their training it would have saved. A gate that stops a good candidate is no gate: the
 thresholds here never do, on this run. ``Budget(cascade_steps=..., cascade_metric=...,
-cascade_threshold=...)`` in the task file is where the chosen one goes.
+cascade_threshold=...)`` in the task file is where the chosen one goes. A gate passes
+values at or above its threshold, so an episode-length gate only means something where
+surviving is the goal (Go1), not where reaching a goal ends the episode (gridworlds).
 """
 
 from __future__ import annotations
