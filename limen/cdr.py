@@ -19,6 +19,7 @@ from limen.stamps import STAMP_PREFIX, stamp_label
 
 HEADER = b"\x00\x01\x00\x00"  # CDR, little-endian, no options
 _U32, _I32U32, _F32 = struct.Struct("<I"), struct.Struct("<iI"), struct.Struct("<f")
+_STAMP = STAMP_PREFIX.encode()
 
 
 class Builder:
@@ -59,14 +60,17 @@ class Builder:
 
 
 @lru_cache(maxsize=1024)
-def _multiarray_prefix(label: str, shape: tuple, itemsize: int) -> bytes:
+def _multiarray_prefix(label: str, shape: tuple, itemsize: int, stamped: bool) -> bytes:
     """Everything of a ``*MultiArray`` before its data: the layout (one dim per axis,
-    row-major strides; a scalar has none), ``data_offset`` 0, the count and the padding.
-    It depends only on the label, shape and dtype, so a field's messages share it."""
-    b = Builder().u32(len(shape))
+    row-major strides; a scalar has none; ``stamped``: then a dim of size 1 labelled by a
+    fixed-width stamp of zeros, patched per message), ``data_offset`` 0, the count and the
+    padding. It depends only on these arguments, so a field's messages share it."""
+    b = Builder().u32(len(shape) + stamped)
     strides = np.cumprod(shape[::-1])[::-1] if shape else ()
     for i, (n, s) in enumerate(zip(shape, strides)):
         b.string(label if len(shape) == 1 else f"{label}.{i}").u32(int(n)).u32(int(s))
+    if stamped:
+        b.string(stamp_label(0)).u32(1).u32(1)
     b.u32(0)  # data_offset
     size = int(np.prod(shape)) if shape else 1
     b.u32(size)
@@ -80,7 +84,7 @@ def multiarray(label: str, a: np.ndarray, dtype, stamp_ns: int | None = None) ->
     with ``stamp_ns`` the layout ends with the step stamp's dim (``limen.phi``)."""
     a = np.asarray(a, np.dtype(dtype).newbyteorder("<"))  # tobytes() is row-major
     if stamp_ns is None:
-        return _multiarray_prefix(label, a.shape, a.itemsize) + a.tobytes()
+        return _multiarray_prefix(label, a.shape, a.itemsize, False) + a.tobytes()
     prefix, at = _stamped_prefix(label, a.shape, a.itemsize)
     digits = stamp_label(stamp_ns)[len(STAMP_PREFIX):].encode()
     return prefix[:at] + digits + prefix[at + len(digits):] + a.tobytes()
@@ -88,20 +92,9 @@ def multiarray(label: str, a: np.ndarray, dtype, stamp_ns: int | None = None) ->
 
 @lru_cache(maxsize=1024)
 def _stamped_prefix(label: str, shape: tuple, itemsize: int) -> tuple[bytes, int]:
-    """As :func:`_multiarray_prefix` with a last dim of size 1 labelled by a fixed-width
-    stamp, and where the stamp's digits start (patched per message)."""
-    b = Builder().u32(len(shape) + 1)
-    strides = np.cumprod(shape[::-1])[::-1] if shape else ()
-    for i, (n, s) in enumerate(zip(shape, strides)):
-        b.string(label if len(shape) == 1 else f"{label}.{i}").u32(int(n)).u32(int(s))
-    b.string(stamp_label(0)).u32(1).u32(1)
-    b.u32(0)  # data_offset
-    size = int(np.prod(shape)) if shape else 1
-    b.u32(size)
-    if size:
-        b.raw(b"", itemsize)
-    out = b.bytes()
-    return out, out.rindex(STAMP_PREFIX.encode()) + len(STAMP_PREFIX)
+    """The stamped prefix and where its stamp's digits start."""
+    prefix = _multiarray_prefix(label, shape, itemsize, True)
+    return prefix, prefix.rindex(_STAMP) + len(_STAMP)
 
 
 def float32(v: float) -> bytes:
