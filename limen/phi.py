@@ -208,6 +208,15 @@ class FrameAssembler:
         self.counts["frames"] += 1
         return Frame(self.layout, p.buffers, stamp), why
 
+    def add_frame(self, buffers, stamp: int):
+        """A whole frame that came as one message (``limen.raw_frame``), held to the same
+        order as assembled ones. Returns (Frame or None, why it was dropped or None)."""
+        if self.late(stamp):
+            return None, f"raw_frame: late (stamp {stamp}, last frame {self.last_stamp})"
+        self.last_stamp = stamp
+        self.counts["frames"] += 1
+        return Frame(self.layout, buffers, stamp), None
+
     def late(self, stamp) -> bool:
         """Is ``stamp`` at or before the last frame's (counted)? A stamp more than
         ``CLOCK_RESET_NS`` before it means the publisher's clock restarted (a new run, sim

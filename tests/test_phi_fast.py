@@ -41,6 +41,16 @@ def test_stamped_frames_of_unfinished_steps_are_bounded_and_expire():
     assert frame is None and why.startswith("stale") and list(f.pending) == [99]
 
 
+def test_whole_frames_keep_the_order_of_assembled_ones():
+    f = FrameAssembler(FIELDS)
+    bufs = f.layout.pack({"qpos": [1, 2, 3], "step": 5, "grid": [[1, 2], [3, 4]]})
+    frame, why = f.add_frame(bufs, 5)
+    assert why is None and frame.stamp == 5 and frame["qpos"].tolist() == [1, 2, 3]
+    assert f.add_frame(bufs, 5) == (None, "raw_frame: late (stamp 5, last frame 5)")
+    assert f.add("step", [4], 0.0, stamp=4)[1] == "step: late (stamp 4, last frame 5)"
+    assert f.counts["frames"] == 1 and f.counts["late"] == 2
+
+
 def test_stamp_labels_round_trip():
     assert stamp_of(["grid.0", "grid.1", stamp_label(1_700_000_000_050_000_000)]) == \
         1_700_000_000_050_000_000

@@ -27,15 +27,8 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import (Float32MultiArray, Float64MultiArray,  # noqa: E402
                           Int32MultiArray, String)
 
-from limen import cdr_decode  # noqa: E402
+from limen import cdr, cdr_decode  # noqa: E402
 from limen_ros._common import STATUS, STREAM_QOS, run, to_msg  # noqa: E402
-
-
-def stamped_array(values: np.ndarray, label: str, stamp) -> bytes:
-    """A float32 vector's Float32MultiArray CDR (its layout dim and, when known, the step
-    stamp's), built without a message object."""
-    from limen import cdr
-    return cdr.multiarray(label, values, np.float32, stamp)
 
 
 class Phi(Node):
@@ -148,12 +141,10 @@ class Phi(Node):
             key = "nonfinite" if "NaN" in str(e) else "undecodable"
             counts[key] = counts.get(key, 0) + 1
             return self._warn(f"raw_frame: {e}")
-        if self.assembler.late(stamp):
-            return self._warn(f"raw_frame: late (stamp {stamp}, last frame "
-                              f"{self.assembler.last_stamp})")
-        self.assembler.last_stamp = stamp
-        counts["frames"] += 1
-        self._emit(buffers, stamp, t0)
+        frame, why = self.assembler.add_frame(buffers, stamp)
+        if frame is None:
+            return self._warn(why)
+        self._emit(frame.buffers, frame.stamp, t0)
 
     def _on_field(self, name, data, stamp=None):
         t0 = time.perf_counter()
@@ -170,11 +161,11 @@ class Phi(Node):
             self.assembler.counts["phi_error"] = self.assembler.counts.get("phi_error", 0) + 1
             self._warn(f"φ raised {type(e).__name__}: {e}")
             return
-        self.pub_obs.publish(stamped_array(obs, "obs", stamp))
+        self.pub_obs.publish(cdr.multiarray("obs", obs, np.float32, stamp))
         if self.policy is not None:
             act = self.policy.act(obs, self.rng) if self.rng is not None else self.policy.act(obs)
             act = np.asarray(act, np.float32).reshape(-1)
-            self.pub_act.publish(stamped_array(act, "action", stamp))
+            self.pub_act.publish(cdr.multiarray("action", act, np.float32, stamp))
         self.latency.append(time.perf_counter() - t0)
 
 
