@@ -27,11 +27,11 @@ def _add_ppo_flag(p: argparse.ArgumentParser) -> None:
 
 
 def _budget_overrides(args) -> dict:
-    from limen.task import CASCADE_METRICS
+    from limen.task import cascade_metric_error
 
     metric = getattr(args, "cascade_metric", None)
-    if metric is not None and metric not in CASCADE_METRICS:
-        raise ValueError(f"--cascade-metric {metric!r}: one of {', '.join(CASCADE_METRICS)}")
+    if metric is not None and (why := cascade_metric_error(metric, "--cascade-metric")):
+        raise ValueError(why)
     return {k: getattr(args, k) for k in BUDGET_FLAGS if getattr(args, k) is not None}
 
 

@@ -19,6 +19,13 @@ from typing import Any, Callable, NamedTuple
 CASCADE_METRICS = ("eval_success", "eval_length")  # the curves both trainers measure
 
 
+def cascade_metric_error(metric: str, name: str = "cascade_metric") -> str | None:
+    """Why ``metric`` cannot be the cascade's curve, or None."""
+    if metric in CASCADE_METRICS:
+        return None
+    return f"{name} {metric!r}: one of {', '.join(CASCADE_METRICS)}"
+
+
 class Budget(NamedTuple):
     """Training budget of one candidate. Steps are environment steps per seed."""
 
@@ -36,10 +43,7 @@ class Budget(NamedTuple):
 
     def gate_error(self) -> str | None:
         """Why this budget's cascade cannot be read, or None."""
-        if self.cascade_metric not in CASCADE_METRICS:
-            return (f"cascade_metric {self.cascade_metric!r} is not an eval curve: "
-                    f"{', '.join(CASCADE_METRICS)}")
-        return None
+        return cascade_metric_error(self.cascade_metric)
 
     def longer(self, factor: float) -> "Budget":
         """The same run ``factor`` times as long: checkpoints as dense, no cascade cut."""
