@@ -26,11 +26,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 from ros_nodes import Nodes, build_workspace  # noqa: E402
 
 def interface_file(task, path: Path) -> Path:
-    from limen.program import Interface, combine, constants_preamble
+    from limen.program import Interface, exported
 
-    text = combine(Interface(task.default_observation, task.default_reward), "bench")
-    cut = text.index("\n\n") + 2
-    path.write_text(text[:cut] + constants_preamble(text, task.constants) + text[cut:])
+    path.write_text(exported(Interface(task.default_observation, task.default_reward), "bench",
+                             task.constants))
     return path
 
 

@@ -161,18 +161,15 @@ def save_best_policy(directory, task: Task, interface: Interface, checked, runne
     from dataclasses import asdict
 
     from limen.policy import save_policy
-    from limen.program import combine, constants_preamble
+    from limen.program import exported
 
     best = int(np.argmax(out["per_seed"])) if out["per_seed"] else 0
     pick = lambda tree: jax.tree.map(lambda x: np.asarray(x[best]), tree)  # noqa: E731
     params = pick(runner.params)
     norm = cfg.normalize_obs if cfg.normalize_obs is not None else not task.discrete
     stats = pick(runner.obs_stats)[:2] if norm else None
-    text = combine(interface, f"interface the policy was trained with (task {task.name})")
-    preamble = constants_preamble(text, task.constants)
-    if preamble:
-        cut = text.index("\n\n") + 2
-        text = text[:cut] + preamble + text[cut:]
+    text = exported(interface, f"interface the policy was trained with (task {task.name})",
+                    task.constants)
     config = {**asdict(cfg), "discrete": task.discrete, "task": task.name, "seed_index": best,
               "success": out["per_seed"][best] if out["per_seed"] else None}
     return save_policy(directory, params, obs_dim=checked.obs_dim,

@@ -17,7 +17,7 @@ from dataclasses import asdict, dataclass, field
 from limen.archive import Archive
 from limen.hacking import annotate
 from limen.mutators import MutationContext, MutationError, make_mutator
-from limen.program import (Interface, Rejected, check_static, combine, constants_preamble,
+from limen.program import (Interface, Rejected, check_static, combine, exported,
                            reward_node_count)
 from limen.sandbox import Limits, Worker
 from limen.store import RunStore
@@ -92,12 +92,7 @@ def export_text(task, record: dict) -> str:
               f"observation dimension {record['obs_dim']}, reward AST nodes "
               f"{record['reward_nodes']}\n"
               f"Score it again: limen eval --task {task_name} --interface THIS_FILE")
-    text = combine(Interface(record["observation"], record["reward"]), header)
-    preamble = constants_preamble(text, task.constants)
-    if preamble:  # after the header comment, before the programs
-        cut = text.index("\n\n") + 2
-        text = text[:cut] + preamble + text[cut:]
-    return text
+    return exported(Interface(record["observation"], record["reward"]), header, task.constants)
 
 
 class Evolution:

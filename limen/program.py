@@ -391,6 +391,17 @@ def combine(interface: Interface, header: str = "") -> str:
             + "\n\n\n# ---- reward program ----\n" + reward_text.rstrip() + "\n")
 
 
+def exported(interface: Interface, header: str, constants: dict) -> str:
+    """:func:`combine` with the task constants it uses spelled out after the header
+    comment, so the file runs outside LIMEN (on a robot, in ``limen eval``)."""
+    text = combine(interface, header)
+    preamble = constants_preamble(text, constants)
+    if not preamble:
+        return text
+    cut = text.index("\n\n") + 2  # after the header comment, before the programs
+    return text[:cut] + preamble + text[cut:]
+
+
 def constants_preamble(source: str, constants: dict) -> str:
     """Definitions of the task constants ``source`` uses without defining them.
 
