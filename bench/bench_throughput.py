@@ -150,11 +150,11 @@ def main():
         row = one(a.task, a.candidates, k, a.device, budget, tmp / f"run-k{k}", cache)
         rows.append(row)
         print(json.dumps(row), flush=True)
+        if a.json:  # after each K, so a call cut off at its limit keeps the finished rows
+            Path(a.json).write_text(json.dumps({"task": a.task, "device": model, "budget": budget,
+                                                "candidates": a.candidates, "rows": rows}, indent=1))
     print(f"\n{a.task}, {model}, {a.candidates} candidates per K, budget overrides {budget}")
     print(table(rows, rows[0]))
-    if a.json:
-        Path(a.json).write_text(json.dumps({"task": a.task, "device": model, "budget": budget,
-                                            "candidates": a.candidates, "rows": rows}, indent=1))
     if not a.keep:
         shutil.rmtree(tmp, ignore_errors=True)
 
