@@ -8,9 +8,10 @@
 # Everything comes back in OUT: run-gridworld-hard.tgz, hard_retrain_{1x,2x}.json,
 # ablate-gridworld-medium.tgz and the logs. Unpack them into bench/runs/ for the next call.
 #
-#   bash bench/device_gridworld_runs.sh OUT [HARD_S] [ABLATE_S]
+#   bash bench/device_gridworld_runs.sh OUT [HARD_S] [ABLATE_S] [RETRAIN_S]
+# ABLATE_S 0 skips the ablation; RETRAIN_S (150) limits each re-training.
 set -uo pipefail
-out=$1; hard_s=${2:-240}; ablate_s=${3:-240}
+out=$1; hard_s=${2:-240}; ablate_s=${3:-240}; retrain_s=${4:-150}
 mkdir -p "$out"
 . bench/device_setup.sh > "$out/setup.log" 2>&1 || { cat "$out/setup.log"; exit 1; }
 log() { grep --line-buffered -v -i warning | tee -a "$out/$1"; }
@@ -23,13 +24,14 @@ best=/tmp/run-gridworld-hard/best_interface.py
 if [ -f "$best" ]; then
   for f in 1 2; do
     longer=(); [ "$f" = 1 ] || longer=(--longer "$f")
-    timeout 150 python3 -m limen.cli eval --task gridworld-hard --interface "$best" --seeds 5 \
+    timeout "$retrain_s" python3 -m limen.cli eval --task gridworld-hard --interface "$best" --seeds 5 \
       --seed 1000 --cascade-threshold 0 "${longer[@]}" --json > "$out/hard_retrain_${f}x.json" \
       2> >(log "hard_retrain.log")
     echo "re-trained at ${f}x: exit $?" | tee -a "$out/hard_retrain.log"
   done
 fi
 
+[ "$ablate_s" -gt 0 ] || { ls -la "$out"; exit 0; }
 abl=/tmp/ablate-gridworld-medium
 rm -rf "$abl"
 if [ -f bench/runs/ablate-gridworld-medium/ablation-settings.json ]; then
