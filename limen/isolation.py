@@ -9,6 +9,7 @@ import ctypes
 import os
 import resource
 import signal
+import threading
 import time
 from typing import Mapping
 
@@ -195,3 +196,15 @@ def kill_tree(pid: int, wait_s: float = 2.0, below_only: bool = False) -> None:
     deadline = time.monotonic() + wait_s
     while time.monotonic() < deadline and not all(_dead(p) for p in tree):
         time.sleep(0.005)
+
+
+def exit_with_parent(parent: int, interval_s: float = 0.5) -> None:
+    """End this process and all below it once ``parent`` is gone. Without it a worker whose
+    driver was killed (SIGKILL, a lost terminal) trains on to its job's time limit, holding
+    its share of the GPU while the resumed run starts new workers beside it."""
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(interval_s)
+        kill_tree(os.getpid(), below_only=True)
+        os._exit(1)
+    threading.Thread(target=watch, daemon=True, name="limen-parent-watch").start()

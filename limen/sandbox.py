@@ -67,6 +67,7 @@ def _isolate(setup: dict) -> dict:
         net = "none: own network namespace" if not why else f"host network: {why}"
     own_userns = net.startswith("none") and os.geteuid() != 0
     isolation.become_subreaper()
+    isolation.exit_with_parent(setup["parent"])
     return {"network": net, "tasks": isolation.cap_tasks(setup["tasks"], own_userns)}
 
 
@@ -172,7 +173,7 @@ class Worker:
             theirs.close()
         self._conn = Connection(ours.detach())
         self._conn.send({"sys_path": list(sys.path), "network": self.limits.network,
-                         "tasks": self.limits.tasks})
+                         "tasks": self.limits.tasks, "parent": os.getpid()})
         self._jobs = 0
         _LIVE.add(self)
 

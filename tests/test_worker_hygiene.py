@@ -6,6 +6,7 @@ import socket
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -205,3 +206,32 @@ def test_an_unprivileged_user_gets_the_namespaces_and_a_kernel_task_cap():
         pytest.skip(f"this kernel refuses nobody a user namespace: {lines[0]}")
     assert lines == ["isolated", "RLIMIT_NPROC 4 tasks in the worker's own user namespace",
                      "fork refused after 3"], run.stdout + run.stderr
+
+
+DRIVER = """
+import sys
+sys.path[:0] = [{repo!r}, {tests!r}]
+from limen.sandbox import Limits, Worker
+w = Worker(Limits(seconds=120, processes=10))
+w.run("sandbox_jobs:fork_sleepers", {{"n": 3}}, on_progress=lambda pid: print(pid, flush=True))
+"""
+
+
+def test_a_worker_and_its_jobs_processes_end_when_the_driver_is_killed():
+    """SIGKILL leaves no cleanup to the driver: the worker must notice on its own, or it
+    trains on to its time limit beside the resumed run's workers."""
+    from limen.isolation import descendants
+    code = DRIVER.format(repo=str(REPO), tests=str(REPO / "tests"))
+    driver = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    try:
+        sleepers = [int(driver.stdout.readline()) for _ in range(3)]
+        worker = [p for p in descendants(driver.pid) if p not in sleepers]
+        assert len(worker) == 1 and not _gone(worker[0])
+        driver.kill()
+        driver.wait(10)
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and not all(_gone(p) for p in worker + sleepers):
+            time.sleep(0.05)
+        assert all(_gone(p) for p in worker + sleepers)
+    finally:
+        driver.kill()
