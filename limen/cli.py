@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
+import threading
 from pathlib import Path
 
 BUDGET_FLAGS = ("cascade_steps", "full_steps", "cascade_threshold", "seeds", "num_envs",
@@ -50,6 +52,16 @@ def _leave_accelerator_to_worker() -> None:
     must get the accelerator (and its memory) to itself."""
     import jax
     jax.config.update("jax_platforms", "cpu")
+
+
+def _stop_on_sigterm() -> None:
+    """Stop on SIGTERM as on Ctrl-C: workers closed, finished candidates kept, exit 130.
+    `kill`, systemd and launch files stop a run with SIGTERM, and a background job of a
+    non-interactive shell ignores SIGINT, so SIGTERM is often the only graceful stop."""
+    def stop(signum, frame):
+        raise KeyboardInterrupt
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, stop)
 
 
 def cmd_evolve(args) -> int:
@@ -115,6 +127,7 @@ def cmd_evolve(args) -> int:
         return 2
     progress = Progress(settings.iterations + 1, console)
     evo.emit = progress
+    _stop_on_sigterm()
     try:
         best = evo.run()
     except (ValueError, KeyboardInterrupt) as e:
@@ -350,6 +363,7 @@ def cmd_ablate(args) -> int:
         console.print(f"[bold]== {config}[/] ({ablation.folder / config})")
         return Progress(settings.iterations + 1, console)
 
+    _stop_on_sigterm()
     try:
         data = ablation.run(on_event_for=progress,
                             say=lambda line: console.print(line, highlight=False))

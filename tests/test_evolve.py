@@ -148,3 +148,32 @@ def test_torn_last_line_is_dropped(tmp_path):
     assert store.torn_lines == 1
     store.append({"id": "c0001"})
     assert [r["id"] for r in RunStore(tmp_path).load()] == ["c0000", "c0001"]
+
+
+def _session(sid: int) -> list[int]:
+    """Live processes of session ``sid`` (a zombie waiting for its reaper is not live)."""
+    pids = []
+    for d in os.listdir("/proc"):
+        try:
+            with open(f"/proc/{d}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            continue
+        if d.isdigit() and int(fields[3]) == sid and fields[0] not in ("Z", "X"):
+            pids.append(int(d))
+    return pids
+
+
+def test_sigterm_stops_the_run_as_ctrl_c_does_and_leaves_no_worker(tmp_path):
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "limen.cli", "evolve", "--task", "gridworld-easy",
+           "--iterations", "4", "--out", str(out), *_tiny_flags()]
+    proc, log = start_until_recorded(cmd, {**os.environ, "PYTHONUNBUFFERED": "1"}, out, 1)
+    assert len(_session(proc.pid)) >= 2  # the loop and its worker
+    proc.terminate()  # the loop alone, as `kill PID` does
+    assert proc.wait(60) == 130
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and _session(proc.pid):
+        time.sleep(0.1)
+    assert _session(proc.pid) == []
+    assert 1 <= len(log.read_text().splitlines()) < 5
