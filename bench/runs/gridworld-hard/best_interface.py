@@ -1,6 +1,6 @@
 # Interface discovered by LIMEN for task gridworld-hard
-# candidate c0017 (iteration 17), success 0.945 (per seed: 0.938, 0.953, 0.945)
-# observation dimension 85, reward AST nodes 157
+# candidate c0020 (iteration 20), success 0.953 (per seed: 0.945, 0.953, 0.961)
+# observation dimension 85, reward AST nodes 167
 # Score it again: limen eval --task gridworld-hard --interface THIS_FILE
 
 import jax.numpy as jnp
@@ -12,7 +12,7 @@ MAX_STEPS = 400
 W = 13
 WALL = 2
 
-# Written by LIMEN's offline mutator from the genome {"obs": ["seen5", "front", "pocket", "aim_ego"], "reward": {"approach": 0.05, "facing": 0.1, "sparse": 1.0}}
+# Written by LIMEN's offline mutator from the genome {"obs": ["seen5", "front", "pocket", "aim_ego"], "reward": {"approach": 0.05, "facing": 0.1, "sparse": 1.0, "step": 0.005}}
 import jax
 import jax.numpy as jnp
 
@@ -130,4 +130,5 @@ def compute_reward(state, action, next_state):
     reward = reward + 1.0 * jnp.where(met, 1.0 - 0.9 * next_state.step_num / MAX_STEPS, 0.0)  # sparse
     reward = reward + 0.05 * same * (d0 - d1)  # approach
     reward = reward + 0.1 * same * (_facing(next_state).astype(jnp.float32) - _facing(state))  # facing
+    reward = reward + -0.005  # step
     return jnp.asarray(reward, jnp.float32)
