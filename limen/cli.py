@@ -246,7 +246,8 @@ def cmd_eval(args) -> int:
         overrides = budget._asdict()
         print(f"re-training at {args.longer:g}x the budget ({budget.full_steps:,} steps per "
               f"seed) on fresh seeds: jax.random.split(jax.random.key({seed}), "
-              f"{budget.seeds}) (the run's were key({args.seed}))", flush=True)
+              f"{budget.seeds}) (the run's were key({args.seed}))",
+              file=sys.stderr if args.json else sys.stdout, flush=True)  # --json: stdout is JSON
     policy_dir = str(Path(args.policy).resolve()) if args.policy else None
     if not args.no_sandbox:
         from limen.sandbox import Limits, Worker

@@ -1,5 +1,6 @@
 """The hacking check on synthetic curves; robust fitness and eval --longer at a tiny budget."""
 
+import json
 import subprocess
 import sys
 
@@ -128,11 +129,13 @@ def test_eval_longer_retrains_on_fresh_seeds(tmp_path, easy):
     f.write_text(combine(Interface(easy.default_observation, easy.default_reward), "default"))
     flags = [f"--{k.replace('_', '-')}={v}" for k, v in TINY.items()]
     r = subprocess.run([sys.executable, "-m", "limen.cli", "eval", "--task", "gridworld-easy",
-                        "--interface", str(f), "--longer", "2", *flags],
+                        "--interface", str(f), "--longer", "2", "--json", *flags],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
-    assert "fresh seeds: jax.random.split(jax.random.key(1000), 2)" in r.stdout
-    assert "after 2048 steps per seed, stage full" in r.stdout
+    assert "fresh seeds: jax.random.split(jax.random.key(1000), 2)" in r.stderr
+    result = json.loads(r.stdout)  # --json: stdout holds the result alone, for jq and scripts
+    assert result["steps_per_seed"] == 2048 and result["stage"] == "full"
+    assert len(result["per_seed"]) == 2
     bad = subprocess.run([sys.executable, "-m", "limen.cli", "eval", "--task", "gridworld-easy",
                           "--interface", str(f), "--longer", "0"], capture_output=True, text=True)
     assert bad.returncode == 2 and "--longer needs a factor above 0" in bad.stderr
