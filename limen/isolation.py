@@ -177,12 +177,19 @@ def _signal_all(pids, sig) -> None:
             pass
 
 
-def _dead(pid: int) -> bool:
+def stat_fields(pid: int) -> list[str] | None:
+    """``/proc/PID/stat`` after the command name (state, ppid, pgrp, session, ...), or
+    None when the process is gone."""
     try:
         with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] in ("Z", "X")
+            return f.read().rsplit(")", 1)[1].split() or None
     except (OSError, IndexError):
-        return True
+        return None
+
+
+def _dead(pid: int) -> bool:
+    fields = stat_fields(pid)
+    return fields is None or fields[0] in ("Z", "X")  # a zombie only waits for its reaper
 
 
 def kill_tree(pid: int, wait_s: float = 2.0, below_only: bool = False) -> None:

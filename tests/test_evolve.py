@@ -152,16 +152,9 @@ def test_torn_last_line_is_dropped(tmp_path):
 
 def _session(sid: int) -> list[int]:
     """Live processes of session ``sid`` (a zombie waiting for its reaper is not live)."""
-    pids = []
-    for d in os.listdir("/proc"):
-        try:
-            with open(f"/proc/{d}/stat") as f:
-                fields = f.read().rsplit(")", 1)[1].split()
-        except (OSError, IndexError):
-            continue
-        if d.isdigit() and int(fields[3]) == sid and fields[0] not in ("Z", "X"):
-            pids.append(int(d))
-    return pids
+    from limen.isolation import stat_fields
+    stats = {int(d): stat_fields(int(d)) for d in os.listdir("/proc") if d.isdigit()}
+    return [p for p, f in stats.items() if f and f[0] not in ("Z", "X") and int(f[3]) == sid]
 
 
 def test_sigterm_stops_the_run_as_ctrl_c_does_and_leaves_no_worker(tmp_path):

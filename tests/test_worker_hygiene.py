@@ -11,20 +11,13 @@ from pathlib import Path
 
 import pytest
 
+from limen.isolation import _dead  # gone, or a zombie waiting for its reaper
 from limen.sandbox import Limits, Worker
 
 REPO = Path(__file__).resolve().parents[1]
 SECRETS = {"ANTHROPIC_API_KEY": "sk-ant-parent-secret", "OPENAI_API_KEY": "sk-openai-secret",
            "FOO_TOKEN": "foo-token-value", "HTTPS_PROXY": "http://proxy.example:3128",
            "http_proxy": "http://proxy.example:3128", "DB_PASSWORD": "hunter2-value"}
-
-
-def _gone(pid: int) -> bool:
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] == "Z"  # a zombie waits for its reaper
-    except FileNotFoundError:
-        return True
 
 
 def test_a_job_sees_none_of_the_parents_secrets_but_what_jax_and_the_caller_need(monkeypatch):
@@ -121,15 +114,15 @@ def test_a_job_that_forks_past_the_process_limit_is_stopped_with_all_it_started(
                     on_progress=lambda pid: pids.append(pid))
         assert not out.ok and out.kind == "processes" and "more than 6" in out.error
         # The watchdog samples every poll (50 ms): the job may fork all 30 before it looks.
-        assert len(pids) >= 6 and all(_gone(p) for p in pids)
+        assert len(pids) >= 6 and all(_dead(p) for p in pids)
         assert w.run("sandbox_jobs:echo", {"value": 1}).value["value"] == 1
 
 
 def test_a_process_that_left_the_jobs_session_dies_with_the_worker():
     with Worker() as w:
         out = w.run("sandbox_jobs:daemon", {})
-        assert out.ok and not _gone(out.value)
-    assert _gone(out.value)
+        assert out.ok and not _dead(out.value)
+    assert _dead(out.value)
 
 
 def test_the_real_gridworld_job_trains_and_fills_the_compile_cache_inside_the_namespace(
@@ -226,12 +219,12 @@ def test_a_worker_and_its_jobs_processes_end_when_the_driver_is_killed():
     try:
         sleepers = [int(driver.stdout.readline()) for _ in range(3)]
         worker = [p for p in descendants(driver.pid) if p not in sleepers]
-        assert len(worker) == 1 and not _gone(worker[0])
+        assert len(worker) == 1 and not _dead(worker[0])
         driver.kill()
         driver.wait(10)
         deadline = time.monotonic() + 10
-        while time.monotonic() < deadline and not all(_gone(p) for p in worker + sleepers):
+        while time.monotonic() < deadline and not all(_dead(p) for p in worker + sleepers):
             time.sleep(0.05)
-        assert all(_gone(p) for p in worker + sleepers)
+        assert all(_dead(p) for p in worker + sleepers)
     finally:
         driver.kill()
