@@ -73,3 +73,54 @@ def test_crossover_takes_from_top_performers(medium):
         if any(op.startswith("crossover") for op in p.meta["ops"]):
             got |= set(p.meta["genome"]["obs"]) & {"rel_pick", "rel_target", "phase"}
     assert got
+
+
+def _bfs(grid, goal, passable):
+    """Steps from every cell to the nearest goal cell, by breadth-first search."""
+    import collections
+
+    import numpy as np
+
+    far = 4 * max(grid.shape[:2])
+    dist = np.where(goal, 0.0, far)
+    todo = collections.deque(zip(*np.nonzero(goal)))
+    while todo:
+        y, x = todo.popleft()
+        for dy, dx in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+            v, u = y + dy, x + dx
+            if 0 <= v < grid.shape[0] and 0 <= u < grid.shape[1] and passable[v, u] \
+                    and dist[v, u] > dist[y, x] + 1:
+                dist[v, u] = dist[y, x] + 1
+                todo.append((v, u))
+    return dist
+
+
+def test_walking_distance_goes_round_walls_and_through_doors(hard):
+    """The path genes' distance is the true shortest walk in the four-rooms grid (doors
+    included), to the pyramid while the pocket is empty and to the hex once carrying."""
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    src = xland_genes.render({"obs": ["path_ego", "path_dist"], "reward": {"path": 0.1}},
+                             hard.offline)
+    ns = dict(hard.constants)
+    exec(compile(src, "genes", "exec"), ns)  # trusted: our own renderer's output
+    walk = jax.jit(ns["_walk"])
+    h, w = hard.constants["H"], hard.constants["W"]
+    every = jnp.stack(jnp.meshgrid(jnp.arange(h), jnp.arange(w), indexing="ij"), -1).reshape(-1, 2)
+    carry = jnp.array(ns["CARRY"], jnp.uint8)
+    detours = 0
+    for seed in range(6):
+        state = hard.reset(jax.random.key(seed))
+        grid = np.asarray(state.grid)
+        passable = np.isin(grid[..., 0], [ns["FLOOR"], ns["DOOR_CLOSED"], ns["DOOR_OPEN"]])
+        for holding, obj in ((False, ns["PICK"]), (True, ns["TARGET"])):
+            s = state.replace(agent=state.agent.replace(pocket=carry)) if holding else state
+            want = _bfs(grid, (grid[..., 0] == obj[0]) & (grid[..., 1] == obj[1]), passable)
+            got = np.asarray(walk(s, every)).reshape(h, w)
+            assert np.array_equal(got[passable], want[passable]), (seed, holding)
+            y, x = np.asarray(state.agent.position)
+            manhattan = np.abs(np.argwhere(want == 0)[0] - [y, x]).sum()
+            detours += want[y, x] > manhattan
+    assert detours > 0, "some layout should need a walk longer than the straight line"

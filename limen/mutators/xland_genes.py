@@ -32,7 +32,7 @@ def roles(hints) -> list[str]:
 
 def feature_names(hints) -> list[str]:
     names = ["pos", "dir", "pocket", "front", "step", "phase", "aim_ego", "aim_dist",
-             "aim_flags"]
+             "aim_flags", "path_ego", "path_dist"]
     names += [f"view{k}" for k in VIEW_SIZES] + [f"seen{k}" for k in VIEW_SIZES]
     for role in roles(hints):
         names += [f"obj_{role}", f"rel_{role}", f"ego_{role}", f"dist_{role}"]
@@ -43,8 +43,8 @@ def feature_names(hints) -> list[str]:
 
 def reward_terms(hints) -> dict[str, float]:
     """Term -> weight a newly added term starts with."""
-    terms = {"sparse": 1.0, "success": 1.0, "approach": 0.1, "adjacent": 0.1, "facing": 0.1,
-             "step": 0.005}
+    terms = {"sparse": 1.0, "success": 1.0, "approach": 0.1, "path": 0.1, "adjacent": 0.1,
+             "facing": 0.1, "step": 0.005}
     if hints.get("target"):
         terms.update(pickup=0.5, drop=0.5)
     return terms
@@ -71,6 +71,8 @@ def _feature_code(name: str) -> str:
         "aim_ego": "_ego(state, _aim(state)) / SIZE",
         "aim_dist": "_dist(state) / (2 * SIZE)",
         "aim_flags": "_flags(state, _aim(state))",
+        "path_ego": "_path(state)[1]",
+        "path_dist": "_path(state)[0][None] / (4 * SIZE)",
         "pair": "(_locate(state.grid, TARGET)[0] - _locate(state.grid, PICK)[0]) / SIZE",
     }
     if name in fixed:
@@ -91,6 +93,7 @@ def _term_code(name: str, w: float) -> str:
         "sparse": f"{w!r} * jnp.where(met, 1.0 - 0.9 * next_state.step_num / MAX_STEPS, 0.0)",
         "success": f"{w!r} * met",
         "approach": f"{w!r} * same * (d0 - d1)",
+        "path": f"{w!r} * same * (p0 - p1)",
         # Milestones are potential differences (+w on reaching, -w on leaving), so a
         # policy cannot farm them by stepping in and out.
         "adjacent": f"{w!r} * same * ((d1 <= 1).astype(jnp.float32) - (d0 <= 1))",
@@ -145,6 +148,41 @@ def _aim(state):
 
 def _dist(state):
     return jnp.sum(jnp.abs(_aim(state) - _agent(state)))
+
+
+def _walk(state, cells):
+    # Steps from each of cells (N, 2) to the aim, walking round walls and through doors:
+    # the straight-line distance points into the walls between rooms. A breadth-first
+    # search on bit rows (one int32 per grid row, so W <= 31), one ring per iteration.
+    tiles = state.grid[..., 0]
+    free = (tiles == FLOOR) | (tiles == DOOR_CLOSED) | (tiles == DOOR_OPEN)
+    bits = jnp.left_shift(1, jnp.arange(W, dtype=jnp.int32))
+    free = jnp.sum(jnp.where(free, bits, 0), axis=1)
+    reach = jnp.sum(jnp.where(_is(state.grid, {aim_obj}), bits, 0), axis=1)
+    far = 4 * SIZE
+
+    def found(rows):
+        return (jnp.right_shift(rows[cells[:, 0]], cells[:, 1]) & 1) == 1
+
+    def ring(i, carry):
+        rows, steps = carry
+        zero = jnp.zeros(1, jnp.int32)
+        grown = (jnp.left_shift(rows, 1) | jnp.right_shift(rows, 1)
+                 | jnp.concatenate([rows[1:], zero]) | jnp.concatenate([zero, rows[:-1]]))
+        rows = rows | (grown & free)
+        return rows, jnp.where((steps == far) & found(rows), i + 1.0, steps)
+
+    steps = jnp.where(found(reach), 0.0, far)
+    return jax.lax.fori_loop(0, 2 * (H + W), ring, (reach, steps))[1]
+
+
+def _path(state):
+    # (steps to the aim, how much a step forward / right / back / left shortens them)
+    pos = state.agent.position
+    cells = jnp.clip(pos + DIRS[(state.agent.direction + jnp.arange(4)) % 4], 0,
+                     jnp.array([H - 1, W - 1]))
+    d = _walk(state, jnp.concatenate([pos[None], cells]))
+    return d[0], jnp.clip(d[0] - d[1:], -1.0, 1.0)
 
 
 def _ego(state, pos):
@@ -220,11 +258,15 @@ def render(genome: dict, hints: dict) -> str:
         facing_body=_FACING_NEAR if near else _FACING_HOLD,
         met_body=_MET_NEAR if near else _MET_HOLD,
         seen_second="TARGET" if near else "PICK",
+        aim_obj="jnp.where(_holding(state) > 0, jnp.array(TARGET), jnp.array(PICK))" if near
+        else "PICK",
     )
     obs_lines = "\n".join(f"        jnp.ravel({_feature_code(f)}),  # {f}" for f in genome["obs"])
     terms = genome["reward"]
-    rew_lines = "\n".join(f"    reward = reward + {_term_code(t, float(w))}  # {t}"
-                          for t, w in terms.items())
+    # Only a genome with the walking-distance term pays for its search.
+    walk = "    p0, p1 = _path(state)[0], _path(next_state)[0]\n" if "path" in terms else ""
+    rew_lines = walk + "\n".join(f"    reward = reward + {_term_code(t, float(w))}  # {t}"
+                             for t, w in terms.items())
     summary = json.dumps(genome, sort_keys=True)
     return (f"# Written by LIMEN's offline mutator from the genome {summary}\n" + head + f'''
 
