@@ -9,6 +9,7 @@ the killed one stopped and never evaluates a finished candidate again.
 from __future__ import annotations
 
 import datetime as dt
+import os
 import random
 import time
 import traceback
@@ -118,8 +119,12 @@ class Evolution:
         return Worker(Limits(self.s.seconds, self.s.memory_mb), env=worker_env(self.task, env))
 
     def workers_per_device(self) -> int:
-        """Workers per GPU: the run's setting, else the task's measured default."""
-        return max(1, self.s.workers_per_device or getattr(self.task, "workers_per_device", 1))
+        """Workers per GPU: the run's setting, else the task's measured default, at most
+        one per two CPU cores (each worker compiles its candidates on the CPU)."""
+        if self.s.workers_per_device:
+            return max(1, self.s.workers_per_device)
+        cores = (os.cpu_count() or 2) // (2 * max(1, len(self.s.devices)))
+        return max(1, min(getattr(self.task, "workers_per_device", 1), cores))
 
     # ---- state
 

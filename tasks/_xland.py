@@ -219,8 +219,9 @@ def xland_task(*, name, description, env_id, goal, rules, init_tiles, max_steps,
         # worker's compile 17.6 -> 11.7 s at the same run time (bench/RESULTS.md).
         xla_flags="--xla_gpu_autotune_level=0 --xla_gpu_enable_triton_gemm=false",
         # Candidates train in under a second and compile for ~11 s on the CPU beside the
-        # GPU: several workers per GPU keep it busy (bench/bench_throughput.py).
-        workers_per_device=4,
+        # GPU: several workers per GPU keep it busy. 8 on an H100 with 16 cores: 31
+        # candidates in 101 s, against 130 s with 4 on an H200 (bench/RESULTS.md).
+        workers_per_device=8,
     )
     _add_raw_hooks(task, height, width)
     return task

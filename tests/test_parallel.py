@@ -28,6 +28,21 @@ def test_each_worker_gets_its_own_device_and_a_share_of_it():
         assert w.run("sandbox_jobs:environment", {"name": "CUDA_VISIBLE_DEVICES"}).value == "3"
 
 
+def test_default_workers_per_device_is_the_tasks_within_the_cpu(tmp_path, monkeypatch):
+    """Each worker compiles on the CPU: the task's default K is cut to one per two cores
+    per GPU; a K the user gives is kept."""
+    def k(cores, devices, given=None):
+        monkeypatch.setattr(os, "cpu_count", lambda: cores)
+        s = Settings(task="gridworld-easy", devices=devices, workers_per_device=given)
+        return Evolution(s, RunStore(tmp_path / "run"), worker=object()).workers_per_device()
+
+    assert k(16, ["0"]) == 8
+    assert k(64, ["0"]) == 8
+    assert k(16, ["0", "1"]) == 4
+    assert k(2, ["0"]) == 1
+    assert k(2, ["0"], given=3) == 3
+
+
 def test_two_workers_per_device_evaluate_every_candidate_once_and_resume(tmp_path):
     settings = Settings(task="gridworld-easy", iterations=4, budget=TINY, seconds=300,
                         memory_mb=4000, devices=["0"], workers_per_device=2)  # JAX on CPU here
