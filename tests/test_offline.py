@@ -97,7 +97,8 @@ def _bfs(grid, goal, passable):
 
 def test_walking_distance_goes_round_walls_and_through_doors(hard):
     """The path genes' distance is the true shortest walk in the four-rooms grid (doors
-    included), to the pyramid while the pocket is empty and to the hex once carrying."""
+    included), to the pyramid while the pocket is empty and, once carrying, to a floor
+    cell next to the hex (where the ball can be put down)."""
     import jax
     import jax.numpy as jnp
     import numpy as np
@@ -117,10 +118,16 @@ def test_walking_distance_goes_round_walls_and_through_doors(hard):
         passable = np.isin(grid[..., 0], [ns["FLOOR"], ns["DOOR_CLOSED"], ns["DOOR_OPEN"]])
         for holding, obj in ((False, ns["PICK"]), (True, ns["TARGET"])):
             s = state.replace(agent=state.agent.replace(pocket=carry)) if holding else state
-            want = _bfs(grid, (grid[..., 0] == obj[0]) & (grid[..., 1] == obj[1]), passable)
+            goal = (grid[..., 0] == obj[0]) & (grid[..., 1] == obj[1])
+            if holding:  # where the ball can go down: floor next to the hex
+                around = np.zeros_like(goal)
+                for dy, dx in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+                    around |= np.roll(goal, (dy, dx), (0, 1))
+                goal = around & (grid[..., 0] == ns["FLOOR"])
+            want = _bfs(grid, goal, passable)
             got = np.asarray(walk(s, every)).reshape(h, w)
             assert np.array_equal(got[passable], want[passable]), (seed, holding)
             y, x = np.asarray(state.agent.position)
-            manhattan = np.abs(np.argwhere(want == 0)[0] - [y, x]).sum()
+            manhattan = np.abs(np.argwhere(want == 0) - [y, x]).sum(1).min()
             detours += want[y, x] > manhattan
     assert detours > 0, "some layout should need a walk longer than the straight line"

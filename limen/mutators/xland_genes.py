@@ -150,15 +150,26 @@ def _dist(state):
     return jnp.sum(jnp.abs(_aim(state) - _agent(state)))
 
 
+def _bits(mask):
+    # a (H, W) mask as one int32 per row (W <= 31)
+    return jnp.sum(jnp.where(mask, jnp.left_shift(1, jnp.arange(W, dtype=jnp.int32)), 0), axis=1)
+
+
+def _spread(rows):
+    # the four neighbours of every set cell, on bit rows
+    zero = jnp.zeros(1, jnp.int32)
+    return (jnp.left_shift(rows, 1) | jnp.right_shift(rows, 1)
+            | jnp.concatenate([rows[1:], zero]) | jnp.concatenate([zero, rows[:-1]]))
+
+
 def _walk(state, cells):
-    # Steps from each of cells (N, 2) to the aim, walking round walls and through doors:
-    # the straight-line distance points into the walls between rooms. A breadth-first
-    # search on bit rows (one int32 per grid row, so W <= 31), one ring per iteration.
+    # Steps from each of cells (N, 2) to where the agent acts next, walking round walls
+    # and through doors (the straight-line distance points into the walls between rooms):
+    # a breadth-first search on bit rows, one ring per iteration. One step short of the
+    # goal, facing it, is where to pick up or put down.
     tiles = state.grid[..., 0]
-    free = (tiles == FLOOR) | (tiles == DOOR_CLOSED) | (tiles == DOOR_OPEN)
-    bits = jnp.left_shift(1, jnp.arange(W, dtype=jnp.int32))
-    free = jnp.sum(jnp.where(free, bits, 0), axis=1)
-    reach = jnp.sum(jnp.where(_is(state.grid, {aim_obj}), bits, 0), axis=1)
+    free = _bits((tiles == FLOOR) | (tiles == DOOR_CLOSED) | (tiles == DOOR_OPEN))
+    reach = {walk_goal}
     far = 4 * SIZE
 
     def found(rows):
@@ -166,10 +177,7 @@ def _walk(state, cells):
 
     def ring(i, carry):
         rows, steps = carry
-        zero = jnp.zeros(1, jnp.int32)
-        grown = (jnp.left_shift(rows, 1) | jnp.right_shift(rows, 1)
-                 | jnp.concatenate([rows[1:], zero]) | jnp.concatenate([zero, rows[:-1]]))
-        rows = rows | (grown & free)
+        rows = rows | (_spread(rows) & free)
         return rows, jnp.where((steps == far) & found(rows), i + 1.0, steps)
 
     steps = jnp.where(found(reach), 0.0, far)
@@ -233,6 +241,10 @@ _AIM_HOLD = "    return _locate(state.grid, PICK)[0]"
 _AIM_NEAR = """    pick, _ = _locate(state.grid, PICK)
     target, _ = _locate(state.grid, TARGET)
     return jnp.where(_holding(state) > 0, target, pick)"""
+_WALK_HOLD = "_bits(_is(state.grid, PICK))"
+# Carrying, the goal is a floor cell next to the target: a door beside it takes no drop.
+_WALK_NEAR = """jnp.where(_holding(state) > 0, _spread(_bits(_is(state.grid, TARGET))) & _bits(tiles == FLOOR),
+                      _bits(_is(state.grid, PICK)))"""
 _FACING_HOLD = """    _, cell = _front(state)
     return _is(cell, PICK)"""
 _FACING_NEAR = """    pos, cell = _front(state)
@@ -258,8 +270,7 @@ def render(genome: dict, hints: dict) -> str:
         facing_body=_FACING_NEAR if near else _FACING_HOLD,
         met_body=_MET_NEAR if near else _MET_HOLD,
         seen_second="TARGET" if near else "PICK",
-        aim_obj="jnp.where(_holding(state) > 0, jnp.array(TARGET), jnp.array(PICK))" if near
-        else "PICK",
+        walk_goal=_WALK_NEAR if near else _WALK_HOLD,
     )
     obs_lines = "\n".join(f"        jnp.ravel({_feature_code(f)}),  # {f}" for f in genome["obs"])
     terms = genome["reward"]
