@@ -105,9 +105,10 @@ def test_walking_distance_goes_round_walls_and_through_doors(hard):
 
     src = xland_genes.render({"obs": ["path_ego", "path_dist"], "reward": {"path": 0.1}},
                              hard.offline)
-    ns = dict(hard.constants)
-    exec(compile(src, "genes", "exec"), ns)  # trusted: our own renderer's output
-    walk = jax.jit(ns["_walk"])
+    from limen.program import load_function
+    helper = load_function(src, "observation", "_walk", hard.constants)  # as a worker loads it
+    ns = helper.__globals__  # the program's own constants: PICK, CARRY, TARGET, ...
+    walk = jax.jit(helper)
     h, w = hard.constants["H"], hard.constants["W"]
     every = jnp.stack(jnp.meshgrid(jnp.arange(h), jnp.arange(w), indexing="ij"), -1).reshape(-1, 2)
     carry = jnp.array(ns["CARRY"], jnp.uint8)

@@ -243,7 +243,8 @@ _AIM_NEAR = """    pick, _ = _locate(state.grid, PICK)
     return jnp.where(_holding(state) > 0, target, pick)"""
 _WALK_HOLD = "_bits(_is(state.grid, PICK))"
 # Carrying, the goal is a floor cell next to the target: a door beside it takes no drop.
-_WALK_NEAR = """jnp.where(_holding(state) > 0, _spread(_bits(_is(state.grid, TARGET))) & _bits(tiles == FLOOR),
+_WALK_NEAR = """jnp.where(_holding(state) > 0,
+                      _spread(_bits(_is(state.grid, TARGET))) & _bits(state.grid[..., 0] == FLOOR),
                       _bits(_is(state.grid, PICK)))"""
 _FACING_HOLD = """    _, cell = _front(state)
     return _is(cell, PICK)"""
