@@ -336,9 +336,13 @@ def make(max_steps: int = MAX_STEPS, budget=None):
         action_dim=int(model.nu),
         max_steps=max_steps,
         # Reference (configs/go1_push_recovery.yaml): 4096 envs, cascade 6 M, full 30 M steps,
-        # 3 seeds, cascade threshold 0.01; unroll 20, 32 minibatches, 4 epochs.
-        budget=budget or Budget(cascade_steps=6_000_000, full_steps=30_000_000,
-                                cascade_threshold=0.01, seeds=3, num_envs=4096, num_steps=20,
+        # 3 seeds, cascade threshold 0.01; unroll 20, 32 minibatches, 4 epochs. Our gate is
+        # later and reads episode length: under our trainer every candidate of the first
+        # ungated run (bench/runs/go1-push) had success 0 at 6 M, the best (0.885 at 30 M)
+        # included, and at 12 M they all survived >= 158 of 500 steps (bench/RESULTS.md).
+        budget=budget or Budget(cascade_steps=12_000_000, full_steps=30_000_000,
+                                cascade_metric="eval_length", cascade_threshold=130.0,
+                                seeds=3, num_envs=4096, num_steps=20,
                                 eval_episodes=64, chunks=10),
         metric_size=2,
         constants=constants,
