@@ -1,18 +1,20 @@
 # Interface discovered by LIMEN for task gridworld-hard
-# candidate c0020 (iteration 20), success 0.953 (per seed: 0.945, 0.953, 0.961)
-# observation dimension 85, reward AST nodes 167
+# candidate c0032 (iteration 32), success 0.966 (per seed: 0.977, 0.969, 0.953)
+# observation dimension 85, reward AST nodes 245
 # Score it again: limen eval --task gridworld-hard --interface THIS_FILE
 
 import jax.numpy as jnp
 
 # Task constants this interface uses (from the task file)
+DOOR_CLOSED = 9
+DOOR_OPEN = 10
 FLOOR = 1
 H = 13
 MAX_STEPS = 400
 W = 13
 WALL = 2
 
-# Written by LIMEN's offline mutator from the genome {"obs": ["seen5", "front", "pocket", "aim_ego"], "reward": {"approach": 0.05, "facing": 0.1, "sparse": 1.0, "step": 0.005}}
+# Written by LIMEN's offline mutator from the genome {"obs": ["seen5", "front", "pocket", "aim_ego"], "reward": {"adjacent": 0.1, "approach": 0.05, "facing": 0.1, "path": 0.1, "sparse": 1.0, "step": 0.005}}
 import jax
 import jax.numpy as jnp
 
@@ -58,6 +60,51 @@ def _aim(state):
 
 def _dist(state):
     return jnp.sum(jnp.abs(_aim(state) - _agent(state)))
+
+
+def _bits(mask):
+    # a (H, W) mask as one int32 per row (W <= 31)
+    return jnp.sum(jnp.where(mask, jnp.left_shift(1, jnp.arange(W, dtype=jnp.int32)), 0), axis=1)
+
+
+def _spread(rows):
+    # the four neighbours of every set cell, on bit rows
+    zero = jnp.zeros(1, jnp.int32)
+    return (jnp.left_shift(rows, 1) | jnp.right_shift(rows, 1)
+            | jnp.concatenate([rows[1:], zero]) | jnp.concatenate([zero, rows[:-1]]))
+
+
+def _walk(state, cells):
+    # Steps from each of cells (N, 2) to where the agent acts next, walking round walls
+    # and through doors (the straight-line distance points into the walls between rooms):
+    # a breadth-first search on bit rows, one ring per iteration. One step short of the
+    # goal, facing it, is where to pick up or put down.
+    tiles = state.grid[..., 0]
+    free = _bits((tiles == FLOOR) | (tiles == DOOR_CLOSED) | (tiles == DOOR_OPEN))
+    reach = jnp.where(_holding(state) > 0,
+                      _spread(_bits(_is(state.grid, TARGET))) & _bits(state.grid[..., 0] == FLOOR),
+                      _bits(_is(state.grid, PICK)))
+    far = 4 * SIZE
+
+    def found(rows):
+        return (jnp.right_shift(rows[cells[:, 0]], cells[:, 1]) & 1) == 1
+
+    def ring(i, carry):
+        rows, steps = carry
+        rows = rows | (_spread(rows) & free)
+        return rows, jnp.where((steps == far) & found(rows), i + 1.0, steps)
+
+    steps = jnp.where(found(reach), 0.0, far)
+    return jax.lax.fori_loop(0, 2 * (H + W), ring, (reach, steps))[1]
+
+
+def _path(state):
+    # (steps to the aim, how much a step forward / right / back / left shortens them)
+    pos = state.agent.position
+    cells = jnp.clip(pos + DIRS[(state.agent.direction + jnp.arange(4)) % 4], 0,
+                     jnp.array([H - 1, W - 1]))
+    d = _walk(state, jnp.concatenate([pos[None], cells]))
+    return d[0], jnp.clip(d[0] - d[1:], -1.0, 1.0)
 
 
 def _ego(state, pos):
@@ -127,8 +174,11 @@ def compute_reward(state, action, next_state):
     d0, d1 = _dist(state), _dist(next_state)
     met = _met(state, action, next_state)
     reward = jnp.float32(0.0)
+    p0, p1 = _path(state)[0], _path(next_state)[0]
     reward = reward + 1.0 * jnp.where(met, 1.0 - 0.9 * next_state.step_num / MAX_STEPS, 0.0)  # sparse
     reward = reward + 0.05 * same * (d0 - d1)  # approach
     reward = reward + 0.1 * same * (_facing(next_state).astype(jnp.float32) - _facing(state))  # facing
     reward = reward + -0.005  # step
+    reward = reward + 0.1 * same * ((d1 <= 1).astype(jnp.float32) - (d0 <= 1))  # adjacent
+    reward = reward + 0.1 * same * (p0 - p1)  # path
     return jnp.asarray(reward, jnp.float32)
