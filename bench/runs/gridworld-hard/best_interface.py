@@ -1,6 +1,6 @@
 # Interface discovered by LIMEN for task gridworld-hard
-# candidate c0032 (iteration 32), success 0.966 (per seed: 0.977, 0.969, 0.953)
-# observation dimension 85, reward AST nodes 245
+# candidate c0060 (iteration 60), success 0.987 (per seed: 0.992, 0.984, 0.984)
+# observation dimension 122, reward AST nodes 257
 # Score it again: limen eval --task gridworld-hard --interface THIS_FILE
 
 import jax.numpy as jnp
@@ -14,7 +14,7 @@ MAX_STEPS = 400
 W = 13
 WALL = 2
 
-# Written by LIMEN's offline mutator from the genome {"obs": ["seen5", "front", "pocket", "aim_ego"], "reward": {"adjacent": 0.1, "approach": 0.05, "facing": 0.1, "path": 0.1, "sparse": 1.0, "step": 0.005}}
+# Written by LIMEN's offline mutator from the genome {"obs": ["seen3", "front", "pocket", "pair", "aim_ego", "rel_other1", "obj_target", "seen5", "obj_pick"], "reward": {"adjacent": 0.1, "approach": 0.1, "facing": 0.05, "path": 0.1, "sparse": 2.0, "step": 0.005, "success": 0.25}}
 import jax
 import jax.numpy as jnp
 
@@ -161,10 +161,15 @@ def _met(state, action, next_state):
 
 def get_observation(state):
     parts = [
-        jnp.ravel(_seen(state, 5)),  # seen5
+        jnp.ravel(_seen(state, 3)),  # seen3
         jnp.ravel(_front_features(state)),  # front
         jnp.ravel(jnp.stack([state.agent.pocket[0] / 12.0, state.agent.pocket[1] / 11.0, _holding(state)])),  # pocket
+        jnp.ravel((_locate(state.grid, TARGET)[0] - _locate(state.grid, PICK)[0]) / SIZE),  # pair
         jnp.ravel(_ego(state, _aim(state)) / SIZE),  # aim_ego
+        jnp.ravel((_locate(state.grid, OTHERS[1])[0] - _agent(state)) / SIZE),  # rel_other1
+        jnp.ravel(jnp.append(_locate(state.grid, TARGET)[0] / (SIZE - 1), _locate(state.grid, TARGET)[1])),  # obj_target
+        jnp.ravel(_seen(state, 5)),  # seen5
+        jnp.ravel(jnp.append(_locate(state.grid, PICK)[0] / (SIZE - 1), _locate(state.grid, PICK)[1])),  # obj_pick
     ]
     return jnp.concatenate([p.astype(jnp.float32) for p in parts])
 
@@ -175,10 +180,11 @@ def compute_reward(state, action, next_state):
     met = _met(state, action, next_state)
     reward = jnp.float32(0.0)
     p0, p1 = _path(state)[0], _path(next_state)[0]
-    reward = reward + 1.0 * jnp.where(met, 1.0 - 0.9 * next_state.step_num / MAX_STEPS, 0.0)  # sparse
-    reward = reward + 0.05 * same * (d0 - d1)  # approach
-    reward = reward + 0.1 * same * (_facing(next_state).astype(jnp.float32) - _facing(state))  # facing
+    reward = reward + 2.0 * jnp.where(met, 1.0 - 0.9 * next_state.step_num / MAX_STEPS, 0.0)  # sparse
+    reward = reward + 0.25 * met  # success
     reward = reward + -0.005  # step
+    reward = reward + 0.05 * same * (_facing(next_state).astype(jnp.float32) - _facing(state))  # facing
     reward = reward + 0.1 * same * ((d1 <= 1).astype(jnp.float32) - (d0 <= 1))  # adjacent
     reward = reward + 0.1 * same * (p0 - p1)  # path
+    reward = reward + 0.1 * same * (d0 - d1)  # approach
     return jnp.asarray(reward, jnp.float32)
