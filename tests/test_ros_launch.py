@@ -84,15 +84,24 @@ def _reported(domain: int, node_name: str, timeout: float) -> dict:
     node = rclpy.create_node("limen_test_params", context=ctx)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
+    deadline = time.monotonic() + timeout
+
+    def ask(send):
+        # Fast DDS can match a service's request topic before its reply topic: the node
+        # then drops its answer ("failed to send response"), so ask again until answered.
+        while time.monotonic() < deadline:
+            future = send()
+            ex.spin_until_future_complete(future, timeout_sec=5)
+            if future.done():
+                return future.result()
+        raise AssertionError(f"{node_name}: no answer from its parameter services in {timeout} s")
+
     try:
         client = AsyncParameterClient(node, node_name)
         assert client.wait_for_services(timeout_sec=timeout), f"{node_name}: no parameter services"
-        names = client.list_parameters()
-        ex.spin_until_future_complete(names, timeout_sec=30)
-        names = list(names.result().result.names)
-        values = client.get_parameters(names)
-        ex.spin_until_future_complete(values, timeout_sec=30)
-        return {n: parameter_value_to_python(v) for n, v in zip(names, values.result().values)}
+        names = list(ask(client.list_parameters).result.names)
+        values = ask(lambda: client.get_parameters(names)).values
+        return {n: parameter_value_to_python(v) for n, v in zip(names, values)}
     finally:
         node.destroy_node()
         rclpy.shutdown(context=ctx)
