@@ -84,17 +84,17 @@ def _reported(domain: int, node_name: str, timeout: float) -> dict:
     node = rclpy.create_node("limen_test_params", context=ctx)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
-    deadline = time.monotonic() + timeout
 
-    def ask(send):
+    def ask(send, seconds=60):
         # Fast DDS can match a service's request topic before its reply topic: the node
         # then drops its answer ("failed to send response"), so ask again until answered.
+        deadline = time.monotonic() + seconds
         while time.monotonic() < deadline:
             future = send()
             ex.spin_until_future_complete(future, timeout_sec=5)
             if future.done():
                 return future.result()
-        raise AssertionError(f"{node_name}: no answer from its parameter services in {timeout} s")
+        raise AssertionError(f"{node_name}: no answer from its parameter services in {seconds} s")
 
     try:
         client = AsyncParameterClient(node, node_name)
