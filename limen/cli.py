@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import json
+import os
 import signal
 import sys
 import threading
@@ -19,6 +22,33 @@ def _add_budget_flags(p: argparse.ArgumentParser) -> None:
     for name in BUDGET_FLAGS:
         g.add_argument("--" + name.replace("_", "-"), type=_BUDGET_KIND.get(name, int),
                        default=None)
+
+
+@contextlib.contextmanager
+def _stdout_holds_json_only():
+    """--json: stdout carries the JSON alone, for jq and scripts. Anything else written there
+    (mujoco_mjx's 'Failed to import warp' at import, a C extension, the sandbox's worker
+    process) goes to stderr: file descriptor 1 itself is moved, not only sys.stdout."""
+    out = sys.stdout
+    try:
+        fd = out.fileno()
+    except (AttributeError, OSError, io.UnsupportedOperation):  # captured (pytest's capsys)
+        fd = None
+    if fd is not None:
+        out.flush()
+        saved = os.dup(fd)
+        os.dup2(sys.stderr.fileno(), fd)
+        out = os.fdopen(saved, "w")
+    sys.stdout, before = sys.stderr, sys.stdout
+    try:
+        yield out
+    finally:
+        sys.stdout = before
+        out.flush()
+        if fd is not None:
+            sys.stderr.flush()
+            os.dup2(saved, fd)
+            out.close()
 
 
 def _add_ppo_flag(p: argparse.ArgumentParser) -> None:
@@ -268,7 +298,7 @@ def cmd_eval(args) -> int:
                                     config_for(task, **ppo), seed=seed, policy_dir=policy_dir)
     annotate(result)
     if args.json:
-        print(json.dumps(result))
+        print(json.dumps(result), file=args.json_out, flush=True)
     if not result["ok"]:
         rejected = result.get("failure") == "rejected"
         what = "rejected" if rejected else "training failed"
@@ -420,7 +450,7 @@ def cmd_score(args) -> int:
             return 2
     out = score(args.bag, args.interface, args.task)
     if args.json:
-        print(json.dumps(out))
+        print(json.dumps(out), file=args.json_out, flush=True)
     else:
         print(f"{out['bag']}: {out['task']} candidate {out['candidate']}, {out['steps']} steps; "
               f"success {out['success']} (recorded {out['recorded_success']}); "
@@ -548,7 +578,10 @@ def main(argv=None) -> int:
     _add_score_parser(sub)
 
     args = p.parse_args(argv)
-    return args.fn(args)
+    if not getattr(args, "json", False):
+        return args.fn(args)
+    with _stdout_holds_json_only() as args.json_out:
+        return args.fn(args)
 
 
 if __name__ == "__main__":

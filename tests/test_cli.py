@@ -1,7 +1,9 @@
 """The command line: eval names the stage on rejection, tasks lists the task files."""
 
+import json
 import subprocess
 import sys
+from pathlib import Path
 
 from conftest import TINY
 
@@ -68,3 +70,27 @@ def test_a_task_file_outside_the_package_is_a_task(tmp_path):
                  "import dataclasses\nTASK = dataclasses.replace(_easy, name='my-task')\n")
     r = limen("eval", "--task", str(f), "--interface", str(tmp_path / "missing.py"))
     assert r.returncode == 2 and "interface file not found" in r.stderr
+
+
+NOISY_SCORE = """
+import os, sys
+from limen import cli
+real = cli.cmd_score
+def noisy(args):
+    print("a library's notice")  # as mujoco_mjx prints 'Failed to import warp' at import
+    os.system("echo a child process notice")  # the sandbox worker inherits fd 1
+    return real(args)
+cli.cmd_score = noisy
+sys.exit(cli.main(sys.argv[1:]))
+"""
+
+
+def test_json_stdout_holds_the_json_alone():
+    # A 5-seed go1 re-training's --json file began with mjx's import notice: unparseable.
+    bag = Path(__file__).resolve().parent.parent / "bags" / "gridworld-easy-c0000"
+    r = subprocess.run([sys.executable, "-c", NOISY_SCORE, "score", str(bag / "bag"),
+                        "--interface", str(bag / "policy" / "interface.py"), "--json"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["match"] is True and r.stdout.count("\n") == 1
+    assert "a library's notice" in r.stderr and "a child process notice" in r.stderr
