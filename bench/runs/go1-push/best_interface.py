@@ -1,6 +1,6 @@
 # Interface discovered by LIMEN for task go1-push
-# candidate c0004 (iteration 4), success 0.885 (per seed: 0.688, 0.984, 0.984)
-# observation dimension 65, reward AST nodes 177
+# candidate c0005 (iteration 5), success 0.958 (per seed: 1.000, 0.938, 0.938)
+# observation dimension 66, reward AST nodes 177
 # Score it again: limen eval --task go1-push --interface THIS_FILE
 
 import jax.numpy as jnp
@@ -10,7 +10,7 @@ DEFAULT_POSE = jnp.array([0.10000000149011612, 0.8999999761581421, -1.7999999523
 PUSH_INTERVAL = 75
 SUCCESS_DIST = 0.1
 
-# Written by LIMEN's offline mutator from the genome {"obs": ["linvel", "gyro", "gravity", "joint_pos", "joint_vel", "last_act", "pos_xy", "height", "heading", "push_force", "torque", "tilt"], "reward": {"action_rate": 0.01, "drift_progress": 2.0, "success": 1.0, "tilt": 1.0}}
+# Written by LIMEN's offline mutator from the genome {"obs": ["linvel", "gyro", "gravity", "joint_pos", "joint_vel", "last_act", "pos_xy", "height", "heading", "push_force", "torque", "tilt", "drift_dist"], "reward": {"action_rate": 0.01, "drift_progress": 2.0, "success": 1.0, "tilt": 1.0}}
 import jax
 import jax.numpy as jnp
 
@@ -49,6 +49,7 @@ def get_observation(state):
         jnp.ravel(state.info["push_force"] / 100.0),  # push_force
         jnp.ravel(state.data.actuator_force / 20.0),  # torque
         jnp.ravel(jnp.linalg.norm(state.info["gravity"][:2])),  # tilt
+        jnp.ravel(jnp.linalg.norm(state.info["pos_xy"]) / SUCCESS_DIST),  # drift_dist
     ]
     return jnp.concatenate([jnp.asarray(p, jnp.float32) for p in parts])
 
