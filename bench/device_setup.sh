@@ -3,7 +3,8 @@
 #   . bench/device_setup.sh
 # The device has JAX with CUDA but not xminigrid (nor, maybe, its dependencies) and no
 # network: it installs the carried wheels of .whl/ whose module does not import there, and
-# with .mjdev/ (bench/make_device_bundle.sh) the MuJoCo wheels and scene assets.
+# with .mjdev/ (bench/make_device_bundle.sh) the MuJoCo wheels and scene assets, and with
+# xla-cache.tar the compile cache an earlier call packed.
 site=/tmp/site
 mkdir -p "$site"
 need=()
@@ -27,5 +28,8 @@ if [ ${#need[@]} -gt 0 ]; then
     --target "$site" "${need[@]}" || return 1
 fi
 export PYTHONPATH=$site:$PWD PYTHONUNBUFFERED=1
+# The last call's compile cache, if carried (bench/xla_cache.sh; end a call with
+# `bash bench/xla_cache.sh pack $OUT` to bring it back).
+[ -f xla-cache.tar ] && bash bench/xla_cache.sh unpack xla-cache.tar
 nvidia-smi -L
 python3 -c "import jax; print('jax', jax.__version__, jax.devices())"

@@ -76,3 +76,33 @@ def test_bad_previous_is_refused(tmp_path):
                                           "LIMEN_RUN_DIR": str(tmp_path / "scratch")},
                            capture_output=True, text=True, timeout=60)
         assert r.returncode == 2 and "error:" in r.stderr, (prev, r.stderr)
+
+
+def test_xla_cache_travels_newest_first_under_the_cap(tmp_path):
+    """bench/xla_cache.sh: the newest entries that fit, each with the atime file JAX's
+    eviction reads, unpacked into the next machine's cache."""
+    script = ROOT / "bench" / "xla_cache.sh"
+    src = tmp_path / "a" / "xla"
+    src.mkdir(parents=True)
+    for i, key in enumerate(["old", "mid", "new", "noatime"]):
+        (src / f"{key}-cache").write_bytes(os.urandom(400 * 1024))
+        if key != "noatime":
+            (src / f"{key}-atime").write_bytes(b"\0" * 8)
+        os.utime(src / f"{key}-cache", (1000 + i, 1000 + i))
+    (src / ".lockfile").write_bytes(b"")
+
+    def sh(*args, cache):
+        r = subprocess.run(["bash", str(script), *args], capture_output=True, text=True,
+                           env={**os.environ, "LIMEN_CACHE": str(cache)}, timeout=60)
+        assert r.returncode == 0, r.stderr
+        return r.stdout
+
+    assert "packed 2 of 4" in sh("pack", str(tmp_path / "out"), "1", cache=tmp_path / "a")
+    with tarfile.open(tmp_path / "out" / "xla-cache.tar") as tar:
+        assert sorted(tar.getnames()) == ["mid-atime", "mid-cache", "new-atime", "new-cache"]
+    assert "unpacked 2" in sh("unpack", str(tmp_path / "out" / "xla-cache.tar"),
+                              cache=tmp_path / "b")
+    assert (tmp_path / "b" / "xla" / "new-cache").read_bytes() == (src / "new-cache").read_bytes()
+    r = subprocess.run(["bash", str(script), "unpack", str(tmp_path / "none.tar")],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "no archive" in r.stderr
