@@ -31,13 +31,13 @@ def _stdout_holds_json_only():
     process) goes to stderr: file descriptor 1 itself is moved, not only sys.stdout."""
     out = sys.stdout
     try:
-        fd = out.fileno()
+        fd, err = out.fileno(), sys.stderr.fileno()
     except (AttributeError, OSError, io.UnsupportedOperation):  # captured (pytest's capsys)
         fd = None
     if fd is not None:
         out.flush()
         saved = os.dup(fd)
-        os.dup2(sys.stderr.fileno(), fd)
+        os.dup2(err, fd)
         out = os.fdopen(saved, "w")
     sys.stdout, before = sys.stderr, sys.stdout
     try:
