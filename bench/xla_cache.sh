@@ -8,11 +8,13 @@
 #   bash bench/xla_cache.sh pack OUTDIR [MAX_MIB]   # the newest entries, <= MAX_MIB (15)
 #   bash bench/xla_cache.sh unpack ARCHIVE          # into the cache the workers use
 #
-# The cache is $LIMEN_CACHE/xla (limen.task.compile_cache_dir). Entries are compressed
-# already, so the archive is a plain tar. A cache from another GPU model or JAX simply
-# misses: XLA's key holds the device kind and the versions.
+# The cache is the workers' (limen.task.compile_cache_dir; PYTHON picks the interpreter
+# that imports limen, python3). Entries are compressed already, so the archive is a plain
+# tar. A cache from another GPU model or JAX simply misses: XLA's key holds the device
+# kind and the versions.
 set -uo pipefail
-cache=${LIMEN_CACHE:-${XDG_CACHE_HOME:-$HOME/.cache}/limen}/xla
+cache=$("${PYTHON:-python3}" -c 'from limen.task import compile_cache_dir; print(compile_cache_dir())') || {
+  echo "error: limen does not import here (set PYTHONPATH or PYTHON)" >&2; exit 2; }
 case ${1:-} in
   pack)
     [ $# -ge 2 ] || { echo "usage: $0 pack OUTDIR [MAX_MIB]" >&2; exit 2; }

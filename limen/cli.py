@@ -277,7 +277,7 @@ def cmd_eval(args) -> int:
         print(f"re-training at {args.longer:g}x the budget ({budget.full_steps:,} steps per "
               f"seed) on fresh seeds: jax.random.split(jax.random.key({seed}), "
               f"{budget.seeds}) (the run's were key({args.seed}))",
-              file=sys.stderr if args.json else sys.stdout, flush=True)  # --json: stdout is JSON
+              flush=True)  # with --json, sys.stdout is stderr here (main)
     policy_dir = str(Path(args.policy).resolve()) if args.policy else None
     if not args.no_sandbox:
         from limen.sandbox import Limits, Worker

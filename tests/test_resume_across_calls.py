@@ -93,7 +93,8 @@ def test_xla_cache_travels_newest_first_under_the_cap(tmp_path):
 
     def sh(*args, cache):
         r = subprocess.run(["bash", str(script), *args], capture_output=True, text=True,
-                           env={**os.environ, "LIMEN_CACHE": str(cache)}, timeout=60)
+                           env={**os.environ, "LIMEN_CACHE": str(cache),
+                                "PYTHON": sys.executable}, timeout=60)
         assert r.returncode == 0, r.stderr
         return r.stdout
 
@@ -104,5 +105,6 @@ def test_xla_cache_travels_newest_first_under_the_cap(tmp_path):
                               cache=tmp_path / "b")
     assert (tmp_path / "b" / "xla" / "new-cache").read_bytes() == (src / "new-cache").read_bytes()
     r = subprocess.run(["bash", str(script), "unpack", str(tmp_path / "none.tar")],
-                       capture_output=True, text=True)
+                       env={**os.environ, "PYTHON": sys.executable}, capture_output=True,
+                       text=True)
     assert r.returncode == 2 and "no archive" in r.stderr

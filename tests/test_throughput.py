@@ -98,9 +98,13 @@ def test_workers_share_a_compile_cache_unless_one_is_set(monkeypatch, tmp_path, 
     assert "JAX_COMPILATION_CACHE_DIR" not in worker_env(easy)
 
 
-SECOND_PROCESS = """
+COUNT_CACHE_HITS = """
 import jax, jax.numpy as jnp
+from jax._src import monitoring
+events = []
+monitoring.register_event_listener(lambda event, **kw: events.append(event))
 jax.jit(lambda x: jnp.cumsum(jnp.sin(x)) * 3)(jnp.ones(7)).block_until_ready()
+print(events.count("/jax/compilation_cache/cache_hits"))
 """
 
 
@@ -114,12 +118,8 @@ def test_the_workers_cache_stores_and_serves_entries(monkeypatch, tmp_path, easy
     monkeypatch.setenv("LIMEN_CACHE", str(tmp_path))
     env = {**os.environ, **worker_env(easy), "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
     assert env["JAX_COMPILATION_CACHE_MAX_SIZE"]
-    hits = ("import sys; from jax._src import monitoring; n = []; "
-            "monitoring.register_event_listener(lambda e, **k: n.append(e)); "
-            f"exec({SECOND_PROCESS!r}); "
-            "print(n.count('/jax/compilation_cache/cache_hits'))")
-    runs = [subprocess.run([sys.executable, "-c", hits], env=env, capture_output=True,
-                           text=True, timeout=120) for _ in range(2)]
+    runs = [subprocess.run([sys.executable, "-c", COUNT_CACHE_HITS], env=env,
+                           capture_output=True, text=True, timeout=120) for _ in range(2)]
     assert all(r.returncode == 0 for r in runs), [r.stderr for r in runs]
     assert not any("Error reading persistent compilation cache" in r.stderr for r in runs)
     assert list((tmp_path / "xla").glob("*-cache")), runs[0].stderr
