@@ -9,7 +9,6 @@ import json
 import os
 import signal
 import sys
-import threading
 from pathlib import Path
 
 BUDGET_FLAGS = ("cascade_steps", "full_steps", "cascade_threshold", "seeds", "num_envs",
@@ -84,14 +83,12 @@ def _leave_accelerator_to_worker() -> None:
     jax.config.update("jax_platforms", "cpu")
 
 
-def _stop_on_sigterm() -> None:
+def _stop_on_signals() -> None:
     """Stop on SIGTERM as on Ctrl-C: workers closed, finished candidates kept, exit 130.
     `kill`, systemd and launch files stop a run with SIGTERM, and a background job of a
     non-interactive shell ignores SIGINT, so SIGTERM is often the only graceful stop."""
-    def stop(signum, frame):
-        raise KeyboardInterrupt
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, stop)
+    from limen import stop
+    stop.on_signals(signal.SIGINT, signal.SIGTERM)
 
 
 def cmd_evolve(args) -> int:
@@ -157,7 +154,7 @@ def cmd_evolve(args) -> int:
         return 2
     progress = Progress(settings.iterations + 1, console)
     evo.emit = progress
-    _stop_on_sigterm()
+    _stop_on_signals()
     try:
         best = evo.run()
     except (ValueError, KeyboardInterrupt) as e:
@@ -394,7 +391,7 @@ def cmd_ablate(args) -> int:
         console.print(f"[bold]== {config}[/] ({ablation.folder / config})")
         return Progress(settings.iterations + 1, console)
 
-    _stop_on_sigterm()
+    _stop_on_signals()
     try:
         data = ablation.run(on_event_for=progress,
                             say=lambda line: console.print(line, highlight=False))

@@ -15,6 +15,7 @@ import time
 import traceback
 from dataclasses import asdict, dataclass, field
 
+from limen import stop
 from limen.archive import Archive
 from limen.hacking import annotate
 from limen.mutators import MutationContext, MutationError, make_mutator
@@ -336,6 +337,7 @@ class Evolution:
         todo = self.resume()
         try:
             for iteration in todo:
+                stop.check()
                 if self.should_stop():
                     self.emit("stop", reason=self.stopped, cost=self.cost())
                     break

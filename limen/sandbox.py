@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from typing import Any, Callable, NamedTuple
 
-from limen import isolation
+from limen import isolation, stop
 
 
 class Limits(NamedTuple):
@@ -228,6 +228,7 @@ class Worker:
         self._conn.send((target, kwargs))
         peak, walked = 0.0, t0
         while True:
+            stop.check()  # a stop whose KeyboardInterrupt a finalizer swallowed
             elapsed = time.monotonic() - t0
             try:
                 ready = self._conn.poll(self.poll_s)
