@@ -33,3 +33,18 @@ def hard():
 # Budgets that exercise every stage (cascade, full, several seeds) in seconds.
 TINY = {"num_envs": 32, "num_steps": 8, "full_steps": 1024, "cascade_steps": 512, "chunks": 4,
         "seeds": 2, "eval_episodes": 8, "cascade_threshold": 0.0}
+
+
+@pytest.fixture(scope="session")
+def ros_ws(tmp_path_factory):
+    """One colcon build of ros_ws for all ROS tests (about 20 s each on 2 cores); tests
+    copy its environment before changing it."""
+    from ros_nodes import build_workspace
+    base = tmp_path_factory.mktemp("ros_ws")
+    return {"env": build_workspace(base), "base": base,
+            "share": base / "install" / "limen_ros" / "share" / "limen_ros"}
+
+
+@pytest.fixture(scope="session")
+def ros_env(ros_ws):
+    return dict(ros_ws["env"])

@@ -14,18 +14,13 @@ import pytest
 rclpy = pytest.importorskip("rclpy", reason="ROS 2 Jazzy wheels not installed (pip install '.[ros]')")
 pytest.importorskip("rosbags", reason="rosbags not installed (pip install '.[ros]')")
 
-from ros_nodes import Nodes, build_workspace  # noqa: E402
+from ros_nodes import Nodes  # noqa: E402
 
 TASK, TOPIC = "gridworld-easy", "/limen/gridworld_easy"
 BUDGET = dict(num_envs=16, num_steps=8, full_steps=256, cascade_steps=256, chunks=1, seeds=1,
               eval_episodes=4, cascade_threshold=0.0)
 PPO = "'{\"hidden\": [16], \"update_epochs\": 1, \"num_minibatches\": 2}'"  # YAML string
 DOMAIN = 40 + os.getpid() % 50  # one per test session; each test adds its own offset
-
-
-@pytest.fixture(scope="session")
-def ros_env(tmp_path_factory):
-    return build_workspace(tmp_path_factory.mktemp("ros_ws"))
 
 
 @pytest.fixture(scope="session")

@@ -17,15 +17,10 @@ import pytest
 pytest.importorskip("rclpy", reason="ROS 2 Jazzy wheels not installed (pip install '.[ros]')")
 pytest.importorskip("rosbags", reason="rosbags not installed (pip install '.[ros]')")
 
-from ros_nodes import Nodes, build_workspace  # noqa: E402
+from ros_nodes import Nodes  # noqa: E402
 
 SAMPLES = Path(__file__).resolve().parent.parent / "bags"
 DOMAIN = 190 + os.getpid() % 20  # + up to 6 per test: Fast DDS takes ids up to 232
-
-
-@pytest.fixture(scope="module")
-def ros_env(tmp_path_factory):
-    return build_workspace(tmp_path_factory.mktemp("ros_ws"))
 
 
 @pytest.mark.parametrize("bundle,seed,rate,packed", [("gridworld-easy-c0000", 0, 0.0, False),

@@ -21,7 +21,7 @@ import yaml
 rclpy = pytest.importorskip("rclpy",
                             reason="ROS 2 Jazzy wheels not installed (pip install '.[ros]')")
 
-from ros_nodes import ROOT, Nodes, build_workspace, executable  # noqa: E402
+from ros_nodes import ROOT, Nodes, executable  # noqa: E402
 
 SRC = ROOT / "ros_ws" / "src" / "limen_ros"
 SAMPLE = ROOT / "bags" / "gridworld-easy-c0000"
@@ -54,10 +54,8 @@ KEYWORDS = {
 
 
 @pytest.fixture(scope="module")
-def ws(tmp_path_factory):
-    base = tmp_path_factory.mktemp("ros_ws")
-    env = build_workspace(base)
-    return {"env": env, "share": base / "install" / "limen_ros" / "share" / "limen_ros"}
+def ws(ros_ws):
+    return ros_ws
 
 
 def _start(nodes: Nodes, label: str, exe: str, params_file, **params):

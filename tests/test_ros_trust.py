@@ -10,19 +10,17 @@ import pytest
 
 pytest.importorskip("rclpy", reason="ROS 2 Jazzy wheels not installed (pip install '.[ros]')")
 
-from ros_nodes import Nodes, build_workspace  # noqa: E402
+from ros_nodes import Nodes  # noqa: E402
 from test_ros import Bus  # noqa: E402
 
 DOMAIN = 190 + os.getpid() % 40
 
 
-def test_evolve_node_drops_results_forged_for_another_sims_job(tmp_path):
+def test_evolve_node_drops_results_forged_for_another_sims_job(tmp_path, ros_env):
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import String
 
-    (tmp_path / "ws").mkdir()
-    env = build_workspace(tmp_path / "ws")
-    nodes, bus = Nodes(env, DOMAIN, tmp_path), Bus(DOMAIN)
+    nodes, bus = Nodes(ros_env, DOMAIN, tmp_path), Bus(DOMAIN)
     latched = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)  # as the protocol's
     got = {"/limen/candidates": [], "/limen/status": []}
