@@ -16,8 +16,9 @@ _asked = threading.Event()
 
 
 def on_signals(*signums: int) -> None:
-    """From now on each of ``signums`` stops this process as Ctrl-C does. A SIGINT that
-    was ignored when the process started (a background job) stays ignored."""
+    """From now on each of ``signums`` stops this process as Ctrl-C does, and no stop is
+    asked for yet (a command run in-process after a stopped one starts clean). A SIGINT
+    that was ignored when the process started (a background job) stays ignored."""
     _asked.clear()
     if threading.current_thread() is not threading.main_thread():
         return  # only the main thread may set handlers; its caller stops it
