@@ -130,11 +130,11 @@ def _exit_code(pid: int) -> int | None:
     return info.si_status if info.si_code == os.CLD_EXITED else -info.si_status
 
 
-def _tail(path: str, n: int = 3000) -> str:
+def _tail(f, n: int = 3000) -> str:
     try:
-        with open(path, errors="replace") as f:
-            return f.read()[-n:]
-    except OSError:
+        size = os.fstat(f.fileno()).st_size
+        return os.pread(f.fileno(), n, max(0, size - n)).decode(errors="replace")
+    except (OSError, ValueError):
         return ""
 
 
@@ -162,14 +162,16 @@ class Worker:
 
     def _start(self) -> None:
         ours, theirs = socket.socketpair()
-        fd, self._log = tempfile.mkstemp(prefix="limen-worker-", suffix=".log")
+        self._close_log()
+        # Nameless (unlinked at once): a parent killed by SIGKILL leaves no file behind.
+        self._log = tempfile.TemporaryFile(prefix="limen-worker-")
         env = isolation.child_env(os.environ, self.env)
         try:
             self._proc = subprocess.Popen(
                 [sys.executable, "-c", _BOOT, str(theirs.fileno())], env=env, close_fds=True,
-                pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL, stdout=fd, stderr=fd)
+                pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL, stdout=self._log,
+                stderr=self._log)
         finally:
-            os.close(fd)
             theirs.close()
         self._conn = Connection(ours.detach())
         self._conn.send({"sys_path": list(sys.path), "network": self.limits.network,
@@ -204,11 +206,11 @@ class Worker:
                 pass
         self._kill()
         _LIVE.discard(self)
-        if self._log:
-            try:
-                os.unlink(self._log)
-            except OSError:
-                pass
+        self._close_log()
+
+    def _close_log(self) -> None:
+        if self._log is not None:
+            self._log.close()
             self._log = None
 
     def __enter__(self):
@@ -257,7 +259,7 @@ class Worker:
                 why = (f"killed by signal {-code} ({signal.Signals(-code).name})"
                        if code and code < 0 else f"exited with status {code}")
                 return Outcome(False, kind="crash", error=f"the worker process {why}",
-                               trace=_tail(self._log)[-3000:] if self._log else "",
+                               trace=_tail(self._log) if self._log else "",
                                seconds=elapsed)
             every_thread = time.monotonic() - walked >= 1.0  # children of XLA's threads too
             walked = time.monotonic() if every_thread else walked

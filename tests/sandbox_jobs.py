@@ -26,6 +26,11 @@ def segfault(progress=None):
     os.kill(os.getpid(), signal.SIGSEGV)
 
 
+def print_and_exit(text, code, progress=None):
+    print(text, flush=True)  # to the worker's stdout: its log
+    os._exit(code)
+
+
 def boom(progress=None):
     raise RuntimeError("boom from the job")
 

@@ -53,7 +53,7 @@ def test_an_inheritable_descriptor_of_the_parent_does_not_reach_the_job(tmp_path
             os.set_inheritable(f, True)
         with Worker() as w:
             out = w.run("sandbox_jobs:open_fds", {})
-            log = w._log
+            log = os.readlink(f"/proc/self/fd/{w._log.fileno()}")
     finally:
         for f in (fd, read, write):
             os.close(f)
@@ -62,6 +62,14 @@ def test_an_inheritable_descriptor_of_the_parent_does_not_reach_the_job(tmp_path
     assert str(secret_file) not in targets and not any(t.startswith("pipe:") for t in targets)
     assert sorted(targets, key=str) == sorted(["/dev/null", log, log] + [
         t for t in targets if t.startswith("socket:")]) and len(targets) == 4
+    assert log.endswith("(deleted)")  # the log has no name: a killed parent leaves no file
+
+
+def test_a_crashed_jobs_last_output_comes_back_from_the_nameless_log():
+    with Worker(Limits(seconds=60)) as w:
+        out = w.run("sandbox_jobs:print_and_exit", {"text": "last words", "code": 3})
+    assert not out.ok and out.kind == "crash" and "status 3" in out.error
+    assert "last words" in out.trace
 
 
 def _kernel_gives_a_network_namespace() -> bool:
