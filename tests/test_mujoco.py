@@ -215,14 +215,14 @@ def panda():
 
 
 @pytest.fixture(scope="module")
-def panda_run(panda):
+def panda_run(panda, tmp_path_factory):
     """One compiled MJX step and 8 steps of the native/MJX comparison (Panda's MJX step
     runs a few steps per second on the CPU)."""
     step = jax.jit(panda.step)
     iface = Interface.from_text(PAPER_STYLE_PANDA)
     observe, _ = interface_functions(panda, iface)
     obs_dim = int(observe(panda.reset(jax.random.key(0))).shape[0])
-    d = save_policy("/tmp/limen-test-panda-policy", _random_policy(panda, obs_dim, gain=10.0),
+    d = save_policy(tmp_path_factory.mktemp("panda-policy"), _random_policy(panda, obs_dim, gain=10.0),
                     obs_dim=obs_dim, action_dim=8,
                     config={"activation": "tanh", "discrete": False}, obs_norm=None)
     pol = load_policy(d)
