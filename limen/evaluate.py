@@ -48,6 +48,15 @@ def sample_transitions(task: Task, envs: int = 8, steps: int = 24, seed: int = 0
     return jax.tree.map(lambda x: x.reshape((envs * steps,) + x.shape[2:]), traj)
 
 
+def warm_job(task: str, progress=None) -> dict:
+    """A worker's warm-up: the task's sample states, which every candidate's check uses."""
+    from limen.task import load_task
+
+    t0 = time.perf_counter()
+    _transitions(load_task(task))
+    return {"seconds": time.perf_counter() - t0}
+
+
 def check(task: Task, interface: Interface):
     return check_interface(interface, task.constants, lambda: _transitions(task))
 

@@ -117,7 +117,8 @@ class Evolution:
 
     def new_worker(self, env: dict | None = None) -> Worker:
         """A sandboxed worker with the run's limits and the task's environment (+ ``env``)."""
-        return Worker(Limits(self.s.seconds, self.s.memory_mb), env=worker_env(self.task, env))
+        return Worker(Limits(self.s.seconds, self.s.memory_mb), env=worker_env(self.task, env),
+                      warmup=("limen.evaluate:warm_job", {"task": self.s.task}))
 
     def workers_per_device(self) -> int:
         """Workers per GPU: the run's setting, else the task's measured default, at most
@@ -187,10 +188,12 @@ class Evolution:
              "reward": record["reward"], "budget": budget, "ppo": self.s.ppo,
              "seed": self.s.seed, "policy_dir": policy_dir},
             on_progress=lambda **m: self.emit("stage", id=record["id"], **m))
-        if out.ok:
-            return out.value
-        return {"ok": False, "stage": "sandbox", "error": out.error, "trace": out.trace,
-                "failure": out.kind, "timings": {"total_s": out.seconds}}
+        result = out.value if out.ok else {
+            "ok": False, "stage": "sandbox", "error": out.error, "trace": out.trace,
+            "failure": out.kind, "timings": {"total_s": out.seconds}}
+        if out.warmup_s is not None and isinstance(result.get("timings"), dict):
+            result["timings"]["warmup_s"] = out.warmup_s  # a fresh worker's, not the candidate's
+        return result
 
     def _enters(self, result: dict) -> bool:
         """Would this result fill or improve its archive cell at its (final) fitness?"""
@@ -341,6 +344,7 @@ class Evolution:
                 if self.should_stop():
                     self.emit("stop", reason=self.stopped, cost=self.cost())
                     break
+                self.worker.start()  # a fresh one warms up while the mutator proposes
                 self.step(iteration)
         finally:
             self.worker.close()

@@ -44,6 +44,8 @@ def run_parallel(evo) -> dict | None:
     s = evo.s
     envs = worker_envs(s.devices, s.workers, evo.workers_per_device())
     workers = [evo.new_worker(env) for env in envs]
+    for w in workers:
+        w.start()  # each warms up while the first candidates are proposed
     todo = evo.resume()
     free = list(workers)
     running = {}  # future -> (record, worker, t0)
@@ -79,6 +81,7 @@ def run_parallel(evo) -> dict | None:
                     result["seconds"] = time.time() - t0
                     result["worker"] = worker_label(envs, workers.index(worker))
                     evo._finish(record, result)
+                    worker.start()  # one that was stopped warms up again meanwhile
                     free.append(worker)
     finally:
         for w in workers:

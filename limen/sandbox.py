@@ -47,6 +47,7 @@ class Outcome:
     error: str = ""
     trace: str = ""
     seconds: float = 0.0
+    warmup_s: float | None = None  # the child's warm-up this job waited for, not in seconds
 
 
 # Reads its setup from the socket before importing anything else: namespaces need one thread.
@@ -138,6 +139,8 @@ def _tail(f, n: int = 3000) -> str:
         return ""
 
 
+WARMUP_SECONDS = 600.0  # the least a warm-up is given
+
 _LIVE: "weakref.WeakSet[Worker]" = weakref.WeakSet()
 atexit.register(lambda: [w._kill() for w in list(_LIVE)])  # as daemonic children were
 
@@ -148,8 +151,12 @@ class Worker:
     refused with ValueError. ``isolation`` tells, once a child has started, what it got."""
 
     def __init__(self, limits: Limits = Limits(), max_jobs: int = 25, poll_s: float = 0.05,
-                 env: dict | None = None):
+                 env: dict | None = None, warmup: tuple[str, dict] | None = None):
         self.limits = limits
+        # A job every fresh child runs first (a task's sample states): it starts with the
+        # child, overlapping the caller's work, and its time is not charged to a job.
+        self.warmup = warmup
+        self._warming = False
         self.env = dict(env or {})  # extra environment of the child (its GPU, threads)
         isolation.child_env({}, self.env)  # refuses a secret now, not at the first job
         self.max_jobs = max_jobs
@@ -178,6 +185,28 @@ class Worker:
                          "tasks": self.limits.tasks, "parent": os.getpid()})
         self._jobs = 0
         _LIVE.add(self)
+        self._warming = self.warmup is not None
+        if self._warming:
+            self._conn.send(self.warmup)
+
+    def start(self) -> None:
+        """Start the child (and its warm-up) now rather than at the next job."""
+        if not self._alive() or self._jobs >= self.max_jobs:
+            self.close()
+            self._start()
+
+    def _finish_warmup(self) -> float:
+        self._warming = False
+        # Trusted code, but a cold compile on a busy CPU can outlast a short job limit.
+        limits = self.limits._replace(seconds=max(self.limits.seconds, WARMUP_SECONDS))
+        out = self._wait(limits, None, time.monotonic())
+        if not out.ok and not self._alive():  # the job then runs cold, on its own clock
+            warmup, self.warmup = self.warmup, None
+            try:
+                self.start()
+            finally:
+                self.warmup = warmup
+        return out.seconds
 
     def _alive(self) -> bool:
         return self._proc is not None and _exit_code(self._proc.pid) is None
@@ -221,13 +250,16 @@ class Worker:
 
     def run(self, target: str, kwargs: dict, on_progress: Callable | None = None,
             limits: Limits | None = None) -> Outcome:
-        limits = limits or self.limits
-        if not self._alive() or self._jobs >= self.max_jobs:
-            self.close()
-            self._start()
+        self.start()
+        warmup_s = self._finish_warmup() if self._warming else None
         self._jobs += 1
         t0 = time.monotonic()
         self._conn.send((target, kwargs))
+        out = self._wait(limits or self.limits, on_progress, t0)
+        out.warmup_s = warmup_s
+        return out
+
+    def _wait(self, limits: Limits, on_progress: Callable | None, t0: float) -> Outcome:
         peak, walked = 0.0, t0
         while True:
             stop.check()  # a stop whose KeyboardInterrupt a finalizer swallowed

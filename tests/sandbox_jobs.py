@@ -26,6 +26,11 @@ def segfault(progress=None):
     os.kill(os.getpid(), signal.SIGSEGV)
 
 
+def nap(seconds, progress=None):
+    time.sleep(seconds)
+    return os.getpid()
+
+
 def print_and_exit(text, code, progress=None):
     print(text, flush=True)  # to the worker's stdout: its log
     os._exit(code)

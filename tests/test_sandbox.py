@@ -65,3 +65,32 @@ def test_a_tasks_xla_flags_reach_its_worker_and_the_users_come_last(monkeypatch,
         out = w.run("sandbox_jobs:environment", {"name": "XLA_FLAGS"})
     assert out.ok
     assert out.value.split() == task.xla_flags.split() + ["--xla_gpu_autotune_level=4"]
+
+
+def test_a_warmup_runs_first_in_each_fresh_child_and_is_not_charged_to_the_job():
+    with Worker(Limits(seconds=2), warmup=("sandbox_jobs:nap", {"seconds": 1.5})) as w:
+        first = w.run("sandbox_jobs:nap", {"seconds": 1.0})  # 2.5 s with the warm-up
+        again = w.run("sandbox_jobs:nap", {"seconds": 0})
+        assert first.ok and first.seconds < 1.9 and 1.4 < first.warmup_s < 2
+        assert again.ok and again.warmup_s is None and again.value == first.value  # same child
+        w.run("sandbox_jobs:segfault", {})
+        w.start()  # the restarted child warms up while this thread sleeps
+        time.sleep(2)
+        third = w.run("sandbox_jobs:nap", {"seconds": 0})
+        assert third.ok and third.value != first.value and third.warmup_s < 0.5
+
+
+def test_a_warmup_may_outlast_the_jobs_limit(monkeypatch):
+    import limen.sandbox
+    monkeypatch.setattr(limen.sandbox, "WARMUP_SECONDS", 3.0)
+    with Worker(Limits(seconds=1), warmup=("sandbox_jobs:nap", {"seconds": 2})) as w:
+        out = w.run("sandbox_jobs:nap", {"seconds": 0})
+        hang = w.run("sandbox_jobs:hang", {})
+    assert out.ok and out.warmup_s > 1.9
+    assert hang.kind == "timeout" and "longer than 1 s" in hang.error
+
+
+def test_a_warmup_that_fails_leaves_the_job_to_run_cold():
+    with Worker(Limits(seconds=5), warmup=("sandbox_jobs:segfault", {})) as w:
+        out = w.run("sandbox_jobs:echo", {"value": 3})
+    assert out.ok and out.value["value"] == 3 and out.warmup_s is not None
