@@ -205,6 +205,9 @@ class _KeepOpen:
     def run(self, *args, **kwargs):
         return self.worker.run(*args, **kwargs)
 
+    def start(self):
+        self.worker.start()
+
     def close(self):
         pass
 
