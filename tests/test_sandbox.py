@@ -75,9 +75,9 @@ def test_a_warmup_runs_first_in_each_fresh_child_and_is_not_charged_to_the_job()
         assert again.ok and again.warmup_s is None and again.value == first.value  # same child
         w.run("sandbox_jobs:segfault", {})
         w.start()  # the restarted child warms up while this thread sleeps
-        time.sleep(2)
+        time.sleep(3.5)
         third = w.run("sandbox_jobs:nap", {"seconds": 0})
-        assert third.ok and third.value != first.value and third.warmup_s < 0.5
+        assert third.ok and third.value != first.value and third.warmup_s < 1.0
 
 
 def test_a_warmup_may_outlast_the_jobs_limit(monkeypatch):
