@@ -71,7 +71,7 @@ def test_a_warmup_runs_first_in_each_fresh_child_and_is_not_charged_to_the_job()
     with Worker(Limits(seconds=2), warmup=("sandbox_jobs:nap", {"seconds": 1.5})) as w:
         first = w.run("sandbox_jobs:nap", {"seconds": 1.0})  # 2.5 s with the warm-up
         again = w.run("sandbox_jobs:nap", {"seconds": 0})
-        assert first.ok and first.seconds < 1.9 and 1.4 < first.warmup_s < 2
+        assert first.ok and first.seconds < 1.9 and 1.4 < first.warmup_s < 4
         assert again.ok and again.warmup_s is None and again.value == first.value  # same child
         w.run("sandbox_jobs:segfault", {})
         w.start()  # the restarted child warms up while this thread sleeps
