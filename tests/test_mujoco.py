@@ -267,3 +267,12 @@ def test_panda_native_matches_mjx(panda, panda_run):
     np.testing.assert_allclose(native.raw["target_pos"], np.stack([r["target_pos"] for r in raws]),
                                atol=1e-5)
     assert native.metric["steps"] == 8 and not native.success  # 8 of 500 steps is no success
+
+
+def test_a_batched_mjx_step_calls_no_lapack_on_the_cpu(go1):
+    # jaxlib's LAPACK Cholesky can wedge XLA's CPU pool inside MJX (limen/cpu_linalg.py):
+    # loading a MuJoCo task lowers it to plain XLA ops instead.
+    keys = jax.random.split(jax.random.key(0), 64)
+    states = jax.vmap(go1.reset)(keys)
+    text = jax.jit(jax.vmap(go1.step)).lower(keys, states, jnp.zeros((64, 12))).as_text()
+    assert "lapack" not in text  # without cpu_linalg: lapack_spotrf_ffi, lapack_strsm_ffi
