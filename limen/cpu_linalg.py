@@ -8,8 +8,10 @@ the tasks and training hangs for good, the CPU idle: panda-track did so on a 2-c
 in each of three runs, about 6 CPU-minutes in.
 
 ``install()`` lowers small real factorisations on the CPU to ordinary XLA ops over the
-batch instead, and batched triangular solves (whose LAPACK kernel fans out the same
-way) likewise; at MJX's sizes both run about as fast as LAPACK (bench/bench_cpu_linalg.py).
+batch instead (a loop over columns, each step one batched matrix-vector product), and
+batched triangular solves, whose LAPACK kernel fans out the same way, likewise (a loop
+over rows). A batched MJX Go1 step runs at about 0.85x LAPACK's speed, compiling as fast
+(bench/bench_cpu_linalg.py, bench/RESULTS.md).
 Other platforms, complex and large matrices, and single solves keep JAX's lowering.
 """
 
@@ -18,32 +20,37 @@ from __future__ import annotations
 import math
 
 import jax.numpy as jnp
+from jax import lax
 
-MAX_UNROLLED = 32  # columns; the factorisation is unrolled, so compile time grows with n
+MAX_N = 32  # larger matrices keep LAPACK (its blocked kernels win there; Go1 factorises 18 x 18)
 
 _installed = False
 
 
 def cholesky_by_columns(a):
-    """Lower Cholesky factor of each matrix in ``a`` (..., n, n), reading only its lower
-    triangle; a matrix that is not positive definite comes back all NaN, as from JAX's."""
+    """Lower Cholesky factor of each matrix in ``a`` (..., n, n), a column per loop step,
+    reading only the lower triangle; a matrix that is not positive definite comes back
+    all NaN, as from JAX's."""
     n = a.shape[-1]
-    below = jnp.arange(n)
-    cols, ok = [], jnp.ones(a.shape[:-2], bool)
-    for j in range(n):
-        v = a[..., :, j]
-        for c in cols:
-            v = v - c * c[..., j:j + 1]
-        pivot = v[..., j:j + 1]
-        ok = ok & (pivot[..., 0] > 0)
-        cols.append(jnp.where(below >= j, v / jnp.sqrt(pivot), 0))
-    factor = jnp.stack(cols, axis=-1)
+    rows = jnp.arange(n)
+
+    def column(j, carry):
+        factor, ok = carry  # columns j.. still zero
+        row_j = lax.dynamic_index_in_dim(factor, j, axis=-2, keepdims=False)
+        v = lax.dynamic_index_in_dim(a, j, axis=-1, keepdims=False)
+        v = v - jnp.einsum("...ik,...k->...i", factor, row_j)
+        pivot = lax.dynamic_index_in_dim(v, j, axis=-1, keepdims=True)
+        col = jnp.where(rows >= j, v / jnp.sqrt(pivot), 0)
+        return (lax.dynamic_update_index_in_dim(factor, col[..., :, None], j, axis=-1),
+                ok & (pivot[..., 0] > 0))
+
+    factor, ok = lax.fori_loop(0, n, column, (jnp.zeros_like(a), jnp.ones(a.shape[:-2], bool)))
     return jnp.where(ok[..., None, None], factor, jnp.nan)
 
 
 def solve_triangular_by_rows(a, b, *, left_side, lower, transpose_a, conjugate_a=False,
                              unit_diagonal=False):
-    """``lax.linalg.triangular_solve`` for real ``a`` (..., n, n), unrolled by rows:
+    """``lax.linalg.triangular_solve`` for real ``a`` (..., n, n), a row per loop step:
     op(a) x = b (left_side) or x op(a) = b, reading only a's ``lower``/upper triangle."""
     del conjugate_a  # real matrices only (see install)
     swap = lambda m: jnp.swapaxes(m, -1, -2)  # noqa: E731
@@ -51,17 +58,21 @@ def solve_triangular_by_rows(a, b, *, left_side, lower, transpose_a, conjugate_a
         return swap(solve_triangular_by_rows(a, swap(b), left_side=True, lower=lower,
                                              transpose_a=not transpose_a,
                                              unit_diagonal=unit_diagonal))
-    m = swap(a) if transpose_a else a
-    n = m.shape[-1]
-    order = range(n) if lower != transpose_a else range(n - 1, -1, -1)  # m lower: forward
-    x, done = [None] * n, []
-    for i in order:
-        r = b[..., i, :]
-        for k in done:
-            r = r - m[..., i, k, None] * x[k]
-        x[i] = r if unit_diagonal else r / m[..., i, i, None]
-        done.append(i)
-    return jnp.stack(x, axis=-2)
+    off = jnp.tril(a, -1) if lower else jnp.triu(a, 1)
+    m = swap(off) if transpose_a else off
+    diag = jnp.diagonal(a, axis1=-2, axis2=-1)
+    n = a.shape[-1]
+    forward = lower != transpose_a  # op(a) is lower: rows first to last
+
+    def row(k, x):  # rows not solved yet are zero in x
+        i = k if forward else n - 1 - k
+        r = lax.dynamic_index_in_dim(b, i, axis=-2, keepdims=False) - jnp.einsum(
+            "...k,...kc->...c", lax.dynamic_index_in_dim(m, i, axis=-2, keepdims=False), x)
+        if not unit_diagonal:
+            r = r / lax.dynamic_index_in_dim(diag, i, axis=-1, keepdims=True)
+        return lax.dynamic_update_index_in_dim(x, r[..., None, :], i, axis=-2)
+
+    return lax.fori_loop(0, n, row, jnp.zeros_like(b))
 
 
 def install() -> bool:
@@ -78,15 +89,15 @@ def install() -> bool:
         lapack_solve = jax_linalg._triangular_solve_cpu_lower
     except (ImportError, AttributeError):
         return False
-    unrolled = mlir.lower_fun(cholesky_by_columns, multiple_results=False)
+    by_columns = mlir.lower_fun(cholesky_by_columns, multiple_results=False)
     by_rows = mlir.lower_fun(solve_triangular_by_rows, multiple_results=False)
 
     def small_real(aval):
-        return 0 < aval.shape[-1] <= MAX_UNROLLED and jnp.issubdtype(aval.dtype, jnp.floating)
+        return 0 < aval.shape[-1] <= MAX_N and jnp.issubdtype(aval.dtype, jnp.floating)
 
     def cholesky(ctx, x):
         if small_real(ctx.avals_in[0]):
-            return unrolled(ctx, x)
+            return by_columns(ctx, x)
         return lapack_cholesky(ctx, x)
 
     def triangular_solve(ctx, a, b, **params):

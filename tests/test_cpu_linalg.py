@@ -40,8 +40,8 @@ def test_installed_lowering_has_no_lapack_call_for_small_real_batches():
     assert "lapack" not in _lowered(x)
     np.testing.assert_allclose(np.asarray(jnp.linalg.cholesky(x)),
                                np.linalg.cholesky(np.asarray(x, np.float64)), rtol=1e-4, atol=1e-4)
-    # Left to JAX: large matrices (unrolling would be slow to compile) and complex ones.
-    assert "lapack" in _lowered(jnp.asarray(_spd(2, cpu_linalg.MAX_UNROLLED + 1), jnp.float32))
+    # Left to JAX: large matrices and complex ones.
+    assert "lapack" in _lowered(jnp.asarray(_spd(2, cpu_linalg.MAX_N + 1), jnp.float32))
     assert "lapack" in _lowered(jnp.asarray(_spd(2, 4), jnp.complex64))
 
 
