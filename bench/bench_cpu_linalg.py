@@ -9,11 +9,13 @@ over LAPACK's, measured in this one run.
 import argparse
 import json
 import os
-import platform
 import subprocess
 import sys
 import time
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_ros import machine  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -93,18 +95,11 @@ def main():
         except subprocess.TimeoutExpired:
             print(f"{side}: no result in {args.timeout} s (hung?)")
             sides[side] = {}
-    print(f"machine: {_cpu()}, {os.cpu_count()} cores; {args.envs} envs")
+    print(f"machine: {machine()}; {args.envs} envs")
     print(f"{'':28} {'LAPACK':>10} {'LIMEN':>10} {'ratio':>7}")
     for key in sides["limen"] or sides["lapack"]:
         a, b = sides["lapack"].get(key, float("nan")), sides["limen"].get(key, float("nan"))
         print(f"{key:28} {a:10.3f} {b:10.3f} {b / a:7.2f}")
-
-
-def _cpu() -> str:
-    for line in Path("/proc/cpuinfo").read_text().splitlines() if Path("/proc/cpuinfo").exists() else []:
-        if line.startswith("model name"):
-            return line.split(":", 1)[1].strip()
-    return platform.machine()
 
 
 if __name__ == "__main__":
