@@ -33,7 +33,8 @@ def require_mujoco():
         raise ImportError(f"the MuJoCo tasks need {INSTALL_HINT}; missing: {e.name}") from e
     from limen import cpu_linalg
 
-    cpu_linalg.install()  # MJX's factorisations would otherwise hang XLA's CPU pool
+    cpu_linalg.install()  # MJX's factorisations would otherwise hang XLA's CPU pool (also
+    # installed by limen.task.load_task; this covers a task module imported directly)
     return mujoco, mjx
 
 

@@ -2,6 +2,11 @@
 failure rule as JAX's LAPACK lowering, no LAPACK call left in a batched factorisation,
 and the cases it leaves to JAX."""
 
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 
 import jax
@@ -80,3 +85,21 @@ def test_row_by_row_solve_matches_scipy_in_every_form():
                                          trans=int(not transpose_a), unit_diagonal=unit).T
                         for i in range(6)]
                 np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-5, err_msg=str(kw))
+
+
+def test_loading_any_task_file_installs_the_lowering(tmp_path):
+    # A user's task outside the MuJoCo family gets the same protection: load_task installs it.
+    task = tmp_path / "my_task.py"
+    task.write_text("TASK = object()\n")
+    code = (
+        "import jax, jax.numpy as jnp\n"
+        "from limen.task import load_task\n"
+        f"load_task({str(task)!r})\n"
+        "x = jnp.broadcast_to(jnp.eye(6, dtype=jnp.float32), (512, 6, 6))\n"
+        "print(jax.jit(jnp.linalg.cholesky).lower(x).as_text().count('lapack'))\n"
+    )
+    env = {**os.environ, "JAX_PLATFORMS": "cpu"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                         timeout=120, cwd=Path(__file__).resolve().parents[1])
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "0"
