@@ -10,8 +10,8 @@ in each of three runs, about 6 CPU-minutes in.
 ``install()`` lowers small real factorisations on the CPU to ordinary XLA ops over the
 batch instead (a loop over columns, each step one batched matrix-vector product), and
 batched triangular solves, whose LAPACK kernel fans out the same way, likewise (a loop
-over rows). A batched MJX Go1 step runs at about 0.85x LAPACK's speed, compiling as fast
-(bench/bench_cpu_linalg.py, bench/RESULTS.md).
+over rows). A batched MJX Go1 step runs at 0.83x LAPACK's speed and compiles in 1.07x
+its time on a 2-core CPU (bench/bench_cpu_linalg.py, bench/RESULTS.md).
 Other platforms, complex and large matrices, and single solves keep JAX's lowering.
 """
 
