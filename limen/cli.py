@@ -238,6 +238,15 @@ def cmd_prompt(args) -> int:
 FRESH_SEEDS = 1000  # --longer trains on key(seed + this): seeds no run of seed < 1000 used
 
 
+def _print_chunks(**event) -> None:
+    """A line per finished chunk, flushed: a long or killed eval shows its curve so far
+    (with --json, sys.stdout is stderr here)."""
+    from limen.display import chunk_line
+
+    if (line := chunk_line(event)) is not None:
+        print(line, flush=True)
+
+
 def cmd_eval(args) -> int:
     from limen.evaluate import evaluate_interface
     from limen.hacking import annotate, describe
@@ -284,7 +293,7 @@ def cmd_eval(args) -> int:
             out = w.run("limen.evolve:evaluate_job",
                         {"task": args.task, "observation": text, "reward": reward,
                          "budget": overrides, "ppo": ppo, "seed": seed,
-                         "policy_dir": policy_dir})
+                         "policy_dir": policy_dir}, on_progress=_print_chunks)
         if not out.ok:
             print(f"error: training failed in the sandbox ({out.kind}): {out.error}",
                   file=sys.stderr)
@@ -292,7 +301,8 @@ def cmd_eval(args) -> int:
         result = out.value
     else:
         result = evaluate_interface(task, Interface(text, reward), budget,
-                                    config_for(task, **ppo), seed=seed, policy_dir=policy_dir)
+                                    config_for(task, **ppo), seed=seed, policy_dir=policy_dir,
+                                    progress=_print_chunks)
     annotate(result)
     if args.json:
         print(json.dumps(result), file=args.json_out, flush=True)

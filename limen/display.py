@@ -60,7 +60,8 @@ class Progress:
             self.console.print(f"[dim]{d['id']}[/] parent {d.get('parent') or '-'}: {note}")
         elif kind == "stage":
             chunk = f" {d['chunk']}/{d['chunks']}" if d.get("chunk") else ""
-            self.stage = d["stage"] + chunk
+            point = f" success {_mean(d['point']['success']):.2f}" if d.get("point") else ""
+            self.stage = d["stage"] + chunk + point
         elif kind == "stop":
             self.console.print(f"[yellow]{d['reason']}[/]")
         elif kind == "done":
@@ -83,6 +84,21 @@ class Progress:
     def close(self):
         if self.live:
             self.live.stop()
+
+
+def _mean(xs) -> float:
+    return sum(xs) / len(xs) if xs else 0.0
+
+
+def chunk_line(d: dict) -> str | None:
+    """One line for a finished training chunk (`limen eval`), None for other events."""
+    p = d.get("point")
+    if not p:
+        return None
+    seeds = " ".join(f"{s:.2f}" for s in p["success"])
+    return (f"{d['stage']} {d['chunk']}/{d['chunks']}: {p['steps']:,} steps per seed, "
+            f"success {_mean(p['success']):.3f} [{seeds}], episode length "
+            f"{_mean(p['length']):.0f}, {p['run_s']:.0f}s of training")
 
 
 def _edges_labels(edges):

@@ -82,6 +82,9 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
     ``"error"`` in compile or training); this function does not raise for them.
     ``cfg`` defaults to the task's PPO settings. With ``policy_dir``, the trained policy
     of the best seed is saved there (:mod:`limen.policy`) and ``out["policy"]`` names it.
+    ``progress(stage=..., chunk=..., chunks=...)`` hears each stage and chunk as it starts,
+    and each finished chunk again with ``point`` (steps, per-seed success and episode
+    length, seconds of training): a run stopped part-way has told its curve so far.
     """
     budget = budget or task.budget
     cfg = cfg or config_for(task)
@@ -137,6 +140,9 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
             m["steps"] = (chunk + 1) * trainer.steps_per_chunk
             out["curves"].append(m)
             per_seed = np.asarray(m["eval_success"])
+            say(stage=stage, chunk=chunk + 1, chunks=trainer.chunks,
+                point={"steps": m["steps"], "success": m["eval_success"],
+                       "length": m["eval_length"], "run_s": time.perf_counter() - run_t0})
             if chunk + 1 == trainer.cascade_chunks and trainer.cascade_chunks < trainer.chunks:
                 if _gate(m, budget) < budget.cascade_threshold:
                     out.update(stage="cascade", ok=True, fitness=float(per_seed.mean()),

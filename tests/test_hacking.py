@@ -136,6 +136,11 @@ def test_eval_longer_retrains_on_fresh_seeds(tmp_path, easy):
     result = json.loads(r.stdout)  # --json: stdout holds the result alone, for jq and scripts
     assert result["steps_per_seed"] == 2048 and result["stage"] == "full"
     assert len(result["per_seed"]) == 2
+    # each finished chunk was told as it came (a killed re-training keeps its curve so far)
+    told = [line for line in r.stderr.splitlines() if " steps per seed, success " in line]
+    n = len(result["curves"])
+    assert len(told) == n and told[-1].startswith(f"full {n}/{n}: 2,048 steps per seed")
+    assert "[" + " ".join(f"{s:.2f}" for s in result["per_seed"]) + "]" in told[-1]
     bad = subprocess.run([sys.executable, "-m", "limen.cli", "eval", "--task", "gridworld-easy",
                           "--interface", str(f), "--longer", "0"], capture_output=True, text=True)
     assert bad.returncode == 2 and "--longer needs a factor above 0" in bad.stderr
