@@ -6,7 +6,9 @@ Each step's raw state goes out stamped (``limen.stamps``); the action for that s
 counts for the current step) is applied with :class:`limen.rollout.Episode`, the same
 stepping :func:`limen.rollout.rollout` uses. ``rate`` > 0: once the first action has come, a step
 every 1/rate s on the action that has arrived, else the previous one again (counted
-``missed``); ``rate`` 0: lockstep, each step waits for its action. A state not yet
+``missed``; ``round_trip_ms``: how long actions took after their state went out, from
+step 1 on, as step 0 waits on discovery);
+``rate`` 0: lockstep, each step waits for its action. A state not yet
 answered is re-sent every ``resend_s`` (discovery may lose the first).
 With ``raw_frame`` each state also goes out as one message (``limen.raw_frame``, for
 ``phi -p input:=frame``). At the end: the final state, then the outcome on ``/limen/status/sim`` and, with
@@ -29,6 +31,14 @@ from limen_ros._common import STATUS, STREAM_QOS, to_msg
 
 RESULT_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def _percentiles(seconds: list) -> dict:
+    if not seconds:
+        return {}
+    ms = np.asarray(seconds) * 1e3
+    return {"p50": round(float(np.median(ms)), 2), "p99": round(float(np.percentile(ms, 99)), 2),
+            "max": round(float(ms.max()), 2)}
 
 
 class ExternalControl:
@@ -57,6 +67,8 @@ class ExternalControl:
         self.actions: dict = {}  # stamp (or None) -> action values
         self.obs: dict = {}  # stamp -> φ as published
         self.applied, self.missed, self.resent = [], 0, 0
+        self.round_trip: list = []  # state first published -> its action received (late too), s
+        self.published: dict = {}  # stamp -> when its state first went out
         self.last_action = None
         self.pubs: dict = {}
         self.pub_result = node.create_publisher(String, STATUS + "/sim", RESULT_QOS)
@@ -77,6 +89,7 @@ class ExternalControl:
     def _publish(self, raw: dict, stamp: int) -> None:
         from limen.bags import Trajectory
 
+        self.published.setdefault(stamp, time.monotonic())
         one = Trajectory({k: np.asarray(v)[None] for k, v in raw.items()},
                          np.zeros((0, 1), np.float32), np.zeros(0), np.zeros(0), False)
         for tp, msgtype, data in self.encoder.step(one, 0, stamp, stamped=True):
@@ -108,6 +121,8 @@ class ExternalControl:
             self.node.get_logger().warning(f"dropped an action: {e}", throttle_duration_sec=2.0)
             return
         self.actions[stamp] = values.copy()
+        if stamp in self.published and stamp != self.start_ns:  # step 0 waits on discovery
+            self.round_trip.append(time.monotonic() - self.published.pop(stamp))
         first = not self.episode.actions
         if (self.p["rate"] <= 0 or first) and (stamp == self.stamp or stamp is None):
             self._advance(self.actions.pop(stamp))
@@ -163,7 +178,8 @@ class ExternalControl:
                   "steps": len(action), "success": bool(metric["success"]),
                   "metric": {k: (v.item() if hasattr(v, "item") else v) for k, v in metric.items()},
                   "missed": self.missed, "resent": self.resent,
-                  "obs_received": sum(s in self.obs for s in self.applied)}
+                  "obs_received": sum(s in self.obs for s in self.applied),
+                  "round_trip_ms": _percentiles(self.round_trip)}
         if self.p["out"]:
             result["bag"] = self._write(raw, action, metric)
             out = Path(self.p["out"]) / f"episode-{self.p['seed']}.json"
