@@ -9,7 +9,7 @@ from rich.live import Live
 from rich.table import Table
 
 from limen.archive import OBS_DIM_EDGES, REWARD_NODE_EDGES, Archive
-from limen.hacking import describe
+from limen.hacking import _mean, describe
 
 
 def _fmt(x, spec=".3f"):
@@ -84,10 +84,6 @@ class Progress:
     def close(self):
         if self.live:
             self.live.stop()
-
-
-def _mean(xs) -> float:
-    return sum(xs) / len(xs) if xs else 0.0
 
 
 def chunk_line(d: dict) -> str | None:

@@ -13,6 +13,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 from limen.display import _edges_labels  # noqa: E402
+from limen.hacking import _mean  # noqa: E402
 
 FAIL_MARKERS = {"mutate": "X", "syntax": "x", "policy": "P", "load": "v", "shape": "^",
                 "jit": "<", "finite": ">", "compile": "D", "sandbox": "s"}
@@ -33,11 +34,6 @@ def _iterations(ax, records) -> None:
     else:
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("iteration")
-
-
-def _mean(xs) -> float:
-    xs = xs if isinstance(xs, (list, tuple)) else [xs]
-    return sum(xs) / max(len(xs), 1)
 
 
 def best_so_far(runs: dict[str, list[dict]]) -> str:
