@@ -23,7 +23,7 @@ SAMPLES = Path(__file__).resolve().parent.parent / "bags"
 DOMAIN = 190 + os.getpid() % 20  # + up to 6 per test: Fast DDS takes ids up to 232
 
 
-# Go1 on the clock at 10 Hz: its round trips take ~2 ms (p99 ~9), but on 2 cores shared
+# Go1 on the clock at 10 Hz: its round trips take ~2 ms (p99 under 8), but on 2 cores shared
 # with another test file one step once stalled past a 50 ms (20 Hz) deadline.
 @pytest.mark.parametrize("bundle,seed,rate,packed", [("gridworld-easy-c0000", 0, 0.0, False),
                                                      ("gridworld-easy-c0000", 0, 20.0, False),
