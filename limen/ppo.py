@@ -206,6 +206,19 @@ def episode_step(runner, r, out, v_success, obs_bad, r_bad):
     return (ep_return * keep, ep_metric * keep[:, None], ep_len * keep), done, stats
 
 
+def gae(values, rewards, dones, last_value, gamma, lam):
+    """Generalised advantage estimates over a [T, ...] rollout, and the value targets."""
+    def body(carry, x):
+        adv, next_value = carry
+        v, r, d = x
+        delta = r + gamma * next_value * (1 - d) - v
+        adv = delta + gamma * lam * (1 - d) * adv
+        return (adv, v), adv
+    _, adv = jax.lax.scan(body, (jnp.zeros_like(last_value), last_value),
+                          (values, rewards, dones), reverse=True)
+    return adv, adv + values
+
+
 def _tree_where(cond, a, b):
     def pick(x, y):
         c = jnp.reshape(cond, cond.shape + (1,) * (x.ndim - cond.ndim))
@@ -340,17 +353,6 @@ def make_trainer(task: Task, observe, reward, obs_dim: int, budget: Budget,
             return carry, (obs, *transition)
         return jax.lax.scan(body, runner, None, T)
 
-    def gae(values, rewards, dones, last_value):
-        def body(carry, x):
-            adv, next_value = carry
-            v, r, d = x
-            delta = r + cfg.gamma * next_value * (1 - d) - v
-            adv = delta + cfg.gamma * cfg.gae_lambda * (1 - d) * adv
-            return (adv, v), adv
-        _, adv = jax.lax.scan(body, (jnp.zeros_like(last_value), last_value),
-                              (values, rewards, dones), reverse=True)
-        return adv, adv + values
-
     def loss_fn(params, stats, obs, action, old_logp, old_value, adv, target):
         out_pi, value = forward(params, stats, obs)
         logp, entropy = log_prob_entropy(params, out_pi, action)
@@ -369,7 +371,7 @@ def make_trainer(task: Task, observe, reward, obs_dim: int, budget: Budget,
         """One rollout and its advantages (bootstrapped from the state it ends in)."""
         runner, (obs, action, logp, value, r, done, stats) = rollout(runner)
         _, last_value = forward(runner.params, runner.obs_stats, runner.obs)
-        adv, target = gae(value, r, done, last_value)
+        adv, target = gae(value, r, done, last_value, cfg.gamma, cfg.gae_lambda)
         return runner, (obs, action, logp, value, adv, target, stats)
 
     def update(runner: Runner, _):

@@ -105,7 +105,7 @@ def replay_sequence(params, h0, inputs, starts, reset: bool):
 
 def make_recurrent_trainer(task: Task, observe, reward, obs_dim: int, budget: Budget, cfg):
     from limen.ppo import (Trainer, _finite, _seed_map,  # the shared plan, batching
-                           _tree_where, episode_step, plan)
+                           _tree_where, episode_step, gae, plan)
 
     if not task.discrete:
         raise ValueError("network 'gru' needs discrete actions: the reference trains its "
@@ -170,17 +170,6 @@ def make_recurrent_trainer(task: Task, observe, reward, obs_dim: int, budget: Bu
                                  prev_reward=memory[2])
         return runner, (inputs, action, logp, value, r, done, stats)
 
-    def gae(values, rewards, dones, last_value):
-        def body(carry, x):
-            adv, next_value = carry
-            v, rw, d = x
-            delta = rw + cfg.gamma * next_value * (1 - d) - v
-            adv = delta + cfg.gamma * cfg.gae_lambda * (1 - d) * adv
-            return (adv, v), adv
-        _, adv = jax.lax.scan(body, (jnp.zeros_like(last_value), last_value),
-                              (values, rewards, dones), reverse=True)
-        return adv, adv + values
-
     def loss_fn(params, h0, inputs, starts, action, old_logp, old_value, adv, target):
         logits, value = replay_sequence(params, h0, inputs, starts, cfg.reset_memory)
         logp_all = jax.nn.log_softmax(logits)
@@ -202,7 +191,7 @@ def make_recurrent_trainer(task: Task, observe, reward, obs_dim: int, budget: Bu
             env_step, runner, None, T)
         _, last_value, _ = recurrent_step(runner.params, runner.hidden, runner.obs,
                                           runner.prev_action, runner.prev_reward)
-        adv, target = gae(value, r, done, last_value)
+        adv, target = gae(value, r, done, last_value, cfg.gamma, cfg.gae_lambda)
         # Step t starts an episode when step t-1 ended one (the rollout's first step: never,
         # its hidden state is h0 as carried).
         starts = jnp.concatenate([jnp.zeros_like(done[:1]), done[:-1]], 0)

@@ -159,11 +159,19 @@ class NativeSim:
     returns the next step's raw fields.
     """
 
-    def __init__(self, model):
+    def __init__(self, model, max_steps: int):
         mujoco, _ = require_mujoco()
         self.mujoco = mujoco
         self.model = model
         self.data = mujoco.MjData(model)
+        self.max_steps = max_steps
+        self.info: dict = {}
+
+    def raw(self) -> dict:
+        """This step's raw record: the physical arrays, then the task's ``info``."""
+        d = self.data
+        return {"qpos": d.qpos.copy(), "qvel": d.qvel.copy(), "ctrl": d.ctrl.copy(),
+                "actuator_force": d.actuator_force.copy(), **self.info}
 
     def load(self, state: State) -> None:
         """Copy the physical state of a JAX state into the native data."""

@@ -371,20 +371,14 @@ class NativeGo1(mj.NativeSim):
     """go1-push in plain MuJoCo: same push plan, same control, float64."""
 
     def __init__(self, model, max_steps: int = MAX_STEPS):
-        super().__init__(model)
+        super().__init__(model, max_steps)
         self.ix = _Model(model)
-        self.max_steps = max_steps
 
     def reset(self, state) -> dict:
         self.load(state)
         self.plan = np.asarray(state.sim["plan"], np.float64)
         self.info = {k: np.asarray(v) for k, v in state.info.items()}
         return self.raw()
-
-    def raw(self) -> dict:
-        d = self.data
-        return {"qpos": d.qpos.copy(), "qvel": d.qvel.copy(), "ctrl": d.ctrl.copy(),
-                "actuator_force": d.actuator_force.copy(), **self.info}
 
     def step(self, action) -> tuple[dict, bool]:
         """Apply one action; the next raw record and whether the episode is over."""

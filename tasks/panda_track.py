@@ -336,9 +336,8 @@ class NativePanda(mj.NativeSim):
     """panda-track in plain MuJoCo: same trajectory, same control, float64."""
 
     def __init__(self, model, max_steps: int = MAX_STEPS):
-        super().__init__(model)
+        super().__init__(model, max_steps)
         self.ix = _Model(model)
-        self.max_steps = max_steps
 
     def reset(self, state) -> dict:
         self.load(state)
@@ -347,11 +346,6 @@ class NativePanda(mj.NativeSim):
         for k in mj.Data._fields:
             self.info.pop(k)
         return self.raw()
-
-    def raw(self) -> dict:
-        d = self.data
-        return {"qpos": d.qpos.copy(), "qvel": d.qvel.copy(), "ctrl": d.ctrl.copy(),
-                "actuator_force": d.actuator_force.copy(), **self.info}
 
     def step(self, action) -> tuple[dict, bool]:
         action = np.clip(np.asarray(action, np.float64), -1.0, 1.0)
