@@ -3,14 +3,15 @@ budget (run it with the gate lifted: ``--cascade-steps`` = ``--full-steps``).
 
     python bench/cascade_gate.py RUN [--keep 0.5] [--json OUT]
 
-For every checkpoint and eval curve (success, episode length) it gives the highest
-threshold that still passes every candidate the full budget ranks well (final success
->= KEEP x the best's), how many of the others it would have stopped, and the share of
+For every checkpoint and eval curve (success, episode length, error where the task
+measures one) it gives the strictest threshold that still passes every candidate the
+full budget ranks well (final success >= KEEP x the best's), how many of the others it would have stopped, and the share of
 their training it would have saved. A gate that stops a good candidate is no gate: the
 thresholds here never do, on this run. ``Budget(cascade_steps=..., cascade_metric=...,
 cascade_threshold=...)`` in the task file is where the chosen one goes. A gate passes
-values at or above its threshold, so an episode-length gate only means something where
-surviving is the goal (Go1), not where reaching a goal ends the episode (gridworlds).
+values at or above its threshold (at or below for error), so an episode-length gate only
+means something where surviving is the goal (Go1), not where reaching a goal ends the
+episode (gridworlds).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-METRICS = ("eval_success", "eval_length")
+from limen.task import CASCADE_METRICS, LOWER_IS_BETTER  # noqa: E402
 
 
 def full_runs(records: list[dict]) -> list[dict]:
@@ -43,10 +44,13 @@ def gates(records: list[dict], keep: float = 0.5) -> list[dict]:
     rows = []
     for c in range(checkpoints - 1):  # the last checkpoint is the full budget itself
         steps = runs[0]["curves"][c]["steps"]
-        for metric in METRICS:
+        for metric in CASCADE_METRICS:
+            if any(metric not in r["curves"][c] for r in runs):
+                continue  # a curve the task (or the run's version) does not measure
             value = np.array([np.mean(r["curves"][c][metric]) for r in runs])
-            threshold = float(value[good].min())
-            stopped = (~good) & (value < threshold)
+            sign = -1.0 if metric in LOWER_IS_BETTER else 1.0  # the gate passes sign*v >= sign*t
+            threshold = sign * float((sign * value[good]).min())
+            stopped = (~good) & (sign * value < sign * threshold)
             rows.append({"steps": steps, "metric": metric, "threshold": threshold,
                          "good": int(good.sum()), "others": int((~good).sum()),
                          "stopped": int(stopped.sum()),

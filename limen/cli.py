@@ -268,6 +268,8 @@ def cmd_eval(args) -> int:
         return 2
     try:
         overrides, seed = {**preset_budget, **_budget_overrides(args)}, args.seed
+        if why := task.budget._replace(**overrides).gate_error(task):
+            raise ValueError(why)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -92,9 +92,10 @@ def chunk_line(d: dict) -> str | None:
     if not p:
         return None
     seeds = " ".join(f"{s:.2f}" for s in p["success"])
+    error = f", error {_mean(p['error']):.4g}" if "error" in p else ""
     return (f"{d['stage']} {d['chunk']}/{d['chunks']}: {p['steps']:,} steps per seed, "
             f"success {_mean(p['success']):.3f} [{seeds}], episode length "
-            f"{_mean(p['length']):.0f}, {p['run_s']:.0f}s of training")
+            f"{_mean(p['length']):.0f}{error}, {p['run_s']:.0f}s of training")
 
 
 def _edges_labels(edges):

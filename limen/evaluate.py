@@ -17,7 +17,7 @@ import numpy as np
 
 from limen.ppo import PPOConfig, compile_trainer, config_for, make_trainer
 from limen.program import Interface, Rejected, check_interface, run_checks, trace_interface
-from limen.task import Budget, Task
+from limen.task import Budget, Task, gate_passes
 
 
 _TRANSITIONS: dict[int, tuple] = {}  # id(task) -> (task, transitions): one sample per worker
@@ -83,8 +83,9 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
     ``cfg`` defaults to the task's PPO settings. With ``policy_dir``, the trained policy
     of the best seed is saved there (:mod:`limen.policy`) and ``out["policy"]`` names it.
     ``progress(stage=..., chunk=..., chunks=...)`` hears each stage and chunk as it starts,
-    and each finished chunk again with ``point`` (steps, per-seed success and episode
-    length, seconds of training): a run stopped part-way has told its curve so far.
+    and each finished chunk again with ``point`` (steps, per-seed success, episode length
+    and, where the task has one, error; seconds of training): a run stopped part-way has
+    told its curve so far.
     """
     budget = budget or task.budget
     cfg = cfg or config_for(task)
@@ -95,7 +96,7 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
     say(stage="check")
     stage = "check"
     try:
-        if (why := budget.gate_error()) is not None:
+        if (why := budget.gate_error(task)) is not None:
             raise ValueError(why)
         trans = _transitions(task)
         checked = trace_interface(interface, task.constants, lambda: trans)
@@ -140,11 +141,14 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
             m["steps"] = (chunk + 1) * trainer.steps_per_chunk
             out["curves"].append(m)
             per_seed = np.asarray(m["eval_success"])
-            say(stage=stage, chunk=chunk + 1, chunks=trainer.chunks,
-                point={"steps": m["steps"], "success": m["eval_success"],
-                       "length": m["eval_length"], "run_s": time.perf_counter() - run_t0})
+            point = {"steps": m["steps"], "success": m["eval_success"],
+                     "length": m["eval_length"], "run_s": time.perf_counter() - run_t0}
+            if "eval_error" in m:
+                point["error"] = m["eval_error"]
+            say(stage=stage, chunk=chunk + 1, chunks=trainer.chunks, point=point)
             if chunk + 1 == trainer.cascade_chunks and trainer.cascade_chunks < trainer.chunks:
-                if _gate(m, budget) < budget.cascade_threshold:
+                if not gate_passes(_gate(m, budget), budget.cascade_metric,
+                                   budget.cascade_threshold):
                     out.update(stage="cascade", ok=True, fitness=float(per_seed.mean()),
                                per_seed=per_seed.tolist(), passed_cascade=False)
                     break

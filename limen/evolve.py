@@ -107,6 +107,8 @@ class Evolution:
             raise ValueError(f"unknown evolve mode {settings.evolve!r}: joint, reward or obs")
         if settings.fitness not in ("final", "robust"):
             raise ValueError(f"unknown fitness {settings.fitness!r}: final or robust")
+        if why := self.task.budget._replace(**settings.budget).gate_error(self.task):
+            raise ValueError(why)
         self.mutator = mutator or make_settings_mutator(settings)
         self.emit = on_event or (lambda kind, **data: None)
         self.streak = 0  # consecutive failed mutations in this process

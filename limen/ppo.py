@@ -219,6 +219,21 @@ def gae(values, rewards, dones, last_value, gamma, lam):
     return adv, adv + values
 
 
+def error_of(task: Task):
+    """The batched episode error the eval sums (zeros where the task defines none)."""
+    if task.episode_error is None:
+        return lambda metric, length: jnp.zeros_like(length)
+    v_error = jax.vmap(task.episode_error)
+    return lambda metric, length: v_error(metric, jnp.maximum(length, 1.0))
+
+
+def eval_metrics(task: Task, success, length, error) -> dict:
+    out = {"eval_success": success, "eval_length": length}
+    if task.episode_error is not None:
+        out["eval_error"] = error
+    return out
+
+
 def _tree_where(cond, a, b):
     def pick(x, y):
         c = jnp.reshape(cond, cond.shape + (1,) * (x.ndim - cond.ndim))
@@ -277,6 +292,7 @@ def make_trainer(task: Task, observe, reward, obs_dim: int, budget: Budget,
     v_reset, v_step = jax.vmap(task.reset), jax.vmap(task.step)
     v_obs, v_rew = jax.vmap(observe), jax.vmap(reward)
     v_success = jax.vmap(task.success)
+    episode_error = error_of(task)
 
     sched = (optax.linear_schedule(cfg.lr, 0.0, total_updates * cfg.update_epochs
                                    * cfg.num_minibatches) if cfg.anneal_lr else cfg.lr)
@@ -432,10 +448,11 @@ def make_trainer(task: Task, observe, reward, obs_dim: int, budget: Budget,
         state = v_reset(jax.random.split(k_reset, n))
         obs, _ = observe_safe(state)
         zeros = jnp.zeros((n,), jnp.float32)
-        init = (state, obs, key, jnp.zeros((n, task.metric_size)), zeros, zeros, zeros, zeros)
+        init = (state, obs, key, jnp.zeros((n, task.metric_size)), zeros, zeros, zeros, zeros,
+                zeros)
 
         def body(carry, _):
-            state, obs, key, metric, length, over, won, ep_len = carry
+            state, obs, key, metric, length, over, won, ep_len, err = carry
             key, k_act, k_step = jax.random.split(key, 3)
             out_pi, _ = forward(params, obs_stats, obs)
             action = env_action(sample(params, out_pi, k_act)[0] if sample_eval else out_pi)
@@ -446,13 +463,15 @@ def make_trainer(task: Task, observe, reward, obs_dim: int, budget: Budget,
             ended = out.done.astype(jnp.float32) * live
             won = won + success_gain(metric, length, out.metric, ended, live)
             ep_len = ep_len + ended * length
+            err = err + ended * episode_error(metric, length)
             obs, _ = observe_safe(out.state)
             return (out.state, obs, key, metric, length, jnp.maximum(over, ended), won,
-                    ep_len), None
-        (_, _, _, _, length, over, won, ep_len), _ = jax.lax.scan(body, init, None,
-                                                                 task.max_steps)
+                    ep_len, err), None
+        (_, _, _, metric, length, over, won, ep_len, err), _ = jax.lax.scan(
+            body, init, None, task.max_steps)
         ep_len = ep_len + (1.0 - over) * length
-        return jnp.mean(won), jnp.mean(ep_len)
+        err = err + (1.0 - over) * episode_error(metric, length)
+        return jnp.mean(won), jnp.mean(ep_len), jnp.mean(err)
 
     def train_one(runner: Runner):
         runner, m = jax.lax.scan(update, runner, None, updates_per_chunk)
@@ -470,8 +489,8 @@ def make_trainer(task: Task, observe, reward, obs_dim: int, budget: Budget,
     def eval_one(runner: Runner):
         """The runner's next key and the eval metrics (reads the runner, does not donate it)."""
         key, k_eval = jax.random.split(runner.key)
-        success, length = evaluate(runner.params, runner.obs_stats, k_eval)
-        return key, {"eval_success": success, "eval_length": length}
+        success, length, error = evaluate(runner.params, runner.obs_stats, k_eval)
+        return key, eval_metrics(task, success, length, error)
 
     def advance_one(runner: Runner):
         runner, m = train_one(runner)

@@ -105,7 +105,8 @@ def replay_sequence(params, h0, inputs, starts, reset: bool):
 
 def make_recurrent_trainer(task: Task, observe, reward, obs_dim: int, budget: Budget, cfg):
     from limen.ppo import (Trainer, _finite, _seed_map,  # the shared plan, batching
-                           _tree_where, episode_step, gae, plan)
+                           _tree_where, episode_step, error_of, eval_metrics, gae,
+                           plan)
 
     if not task.discrete:
         raise ValueError("network 'gru' needs discrete actions: the reference trains its "
@@ -125,6 +126,7 @@ def make_recurrent_trainer(task: Task, observe, reward, obs_dim: int, budget: Bu
     H = cfg.gru_hidden
     v_reset, v_step = jax.vmap(task.reset), jax.vmap(task.step)
     v_obs, v_rew, v_success = jax.vmap(observe), jax.vmap(reward), jax.vmap(task.success)
+    episode_error = error_of(task)
     steps_per_update = M * cfg.update_epochs
 
     def lr(count):  # the reference: linear decay, constant within one update
@@ -231,10 +233,10 @@ def make_recurrent_trainer(task: Task, observe, reward, obs_dim: int, budget: Bu
         obs, _ = observe_safe(state)
         zeros = jnp.zeros((n,), jnp.float32)
         init = (state, obs, key, jnp.zeros((n, H)), jnp.zeros((n,), jnp.int32), zeros,
-                jnp.zeros((n, task.metric_size)), zeros, zeros, zeros, zeros)
+                jnp.zeros((n, task.metric_size)), zeros, zeros, zeros, zeros, zeros)
 
         def body(carry, _):
-            state, obs, key, h, prev_a, prev_r, metric, length, over, won, ep_len = carry
+            state, obs, key, h, prev_a, prev_r, metric, length, over, won, ep_len, err = carry
             key, k_act, k_step = jax.random.split(key, 3)
             logits, _, h = recurrent_step(params, h, obs, prev_a, prev_r)
             action = jax.random.categorical(k_act, logits)
@@ -246,12 +248,14 @@ def make_recurrent_trainer(task: Task, observe, reward, obs_dim: int, budget: Bu
             ended = out.done.astype(jnp.float32) * live
             won = won + ended * success_rule(metric, length, out.metric)
             ep_len = ep_len + ended * length
+            err = err + ended * episode_error(metric, length)
             obs, _ = observe_safe(out.state)
             return (out.state, obs, key, h, action, r, metric, length,
-                    jnp.maximum(over, ended), won, ep_len), None
+                    jnp.maximum(over, ended), won, ep_len, err), None
         carry, _ = jax.lax.scan(body, init, None, task.max_steps)
-        length, over, won, ep_len = carry[-4:]
-        return jnp.mean(won), jnp.mean(ep_len + (1.0 - over) * length)
+        metric, length, over, won, ep_len, err = carry[-6:]
+        err = err + (1.0 - over) * episode_error(metric, length)
+        return jnp.mean(won), jnp.mean(ep_len + (1.0 - over) * length), jnp.mean(err)
 
     def success_rule(metric, length, last):
         if cfg.success_rule == "before_limit":  # the reference: ended before the step limit
@@ -273,8 +277,8 @@ def make_recurrent_trainer(task: Task, observe, reward, obs_dim: int, budget: Bu
 
     def eval_one(runner):
         key, k_eval = jax.random.split(runner.key)
-        success, length = evaluate(runner.params, k_eval)
-        return key, {"eval_success": success, "eval_length": length}
+        success, length, error = evaluate(runner.params, k_eval)
+        return key, eval_metrics(task, success, length, error)
 
     def advance_one(runner):
         runner, m = train_one(runner)

@@ -16,14 +16,23 @@ from pathlib import Path
 from typing import Any, Callable, NamedTuple
 
 
-CASCADE_METRICS = ("eval_success", "eval_length")  # the curves both trainers measure
+# The eval curves both trainers measure; eval_error only for tasks with an episode_error.
+CASCADE_METRICS = ("eval_success", "eval_length", "eval_error")
+LOWER_IS_BETTER = ("eval_error",)  # a gate on these passes at or below its threshold
 
 
-def cascade_metric_error(metric: str, name: str = "cascade_metric") -> str | None:
-    """Why ``metric`` cannot be the cascade's curve, or None."""
-    if metric in CASCADE_METRICS:
-        return None
-    return f"{name} {metric!r}: one of {', '.join(CASCADE_METRICS)}"
+def cascade_metric_error(metric: str, name: str = "cascade_metric", task=None) -> str | None:
+    """Why ``metric`` cannot be the cascade's curve (of ``task``, where given), or None."""
+    if metric not in CASCADE_METRICS:
+        return f"{name} {metric!r}: one of {', '.join(CASCADE_METRICS)}"
+    if metric == "eval_error" and task is not None and task.episode_error is None:
+        return f"{name} 'eval_error': task {task.name} defines no episode_error"
+    return None
+
+
+def gate_passes(value: float, metric: str, threshold: float) -> bool:
+    """Whether a cascade checkpoint's seed mean of ``metric`` lets the candidate go on."""
+    return value <= threshold if metric in LOWER_IS_BETTER else value >= threshold
 
 
 class Budget(NamedTuple):
@@ -41,9 +50,9 @@ class Budget(NamedTuple):
     # success, or one that rises earlier, such as episode length where surviving wins
     cascade_metric: str = "eval_success"
 
-    def gate_error(self) -> str | None:
-        """Why this budget's cascade cannot be read, or None."""
-        return cascade_metric_error(self.cascade_metric)
+    def gate_error(self, task=None) -> str | None:
+        """Why this budget's cascade cannot be read (on ``task``, where given), or None."""
+        return cascade_metric_error(self.cascade_metric, task=task)
 
     def longer(self, factor: float) -> "Budget":
         """The same run ``factor`` times as long: checkpoints as dense, no cascade cut."""
@@ -92,6 +101,10 @@ class Task:
     # One eval step's running success (same arguments as ``success``), for presets that
     # score the fraction of steps that meet it (PPOConfig.success_rule "step_fraction").
     step_success: Callable | None = None
+    # ``(metric_sum, length) -> float``: an episode's distance from success in the task's
+    # unit, lower is better (Panda: mean tracking error, m). Trainers then measure the
+    # eval_error curve, which moves long before a binary success does.
+    episode_error: Callable | None = None
     # Robot-side support (MuJoCo tasks; None for gridworlds). A raw record is a dict of
     # NumPy arrays named as in ``raw_fields`` (name -> shape of one step).
     raw_fields: dict | None = None

@@ -52,3 +52,20 @@ def test_the_command_reads_a_run_directory(tmp_path):
     r = subprocess.run([sys.executable, str(ROOT / "bench" / "cascade_gate.py"), str(tmp_path)],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "1 candidates trained the full budget" in r.stderr
+
+
+def test_an_error_curve_gates_at_or_below_the_worst_good_candidates_error():
+    run = [candidate(i, final, [500] * 3) for i, final in enumerate([0.6, 0.5, 0.0, 0.1])]
+    for r, errors in zip(run, ([0.05, 0.03, 0.01], [0.08, 0.04, 0.02],
+                               [0.30, 0.20, 0.20], [0.07, 0.06, 0.05])):
+        for c, e in zip(r["curves"], errors):
+            c["eval_error"] = [e, e]
+    by = {(r["steps"], r["metric"]): r for r in gates(run, keep=0.5)}
+    assert by[(1000, "eval_error")]["threshold"] == 0.08  # the worse good one passes
+    assert by[(1000, "eval_error")]["stopped"] == 1  # c0002; c0003 (0.07) is not above 0.08
+    assert by[(2000, "eval_error")]["threshold"] == 0.04
+    assert by[(2000, "eval_error")]["stopped"] == 2
+    assert by[(2000, "eval_length")]["stopped"] == 0  # everyone survives: no signal
+    assert best_gate(list(by.values()))["metric"] == "eval_error"
+    del run[0]["curves"][0]["eval_error"]  # a run grown before the curve existed
+    assert (1000, "eval_error") not in {(r["steps"], r["metric"]) for r in gates(run)}

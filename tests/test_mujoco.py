@@ -174,6 +174,8 @@ def test_go1_training_export_and_native_rollout(go1, go1_step, tmp_path):
     assert r["ok"] and r["stage"] == "full", r.get("error")
     assert len(r["per_seed"]) == 2 and 0.0 <= r["fitness"] <= 1.0
     assert r["steps_per_seed"] == 256 and np.all(np.isfinite(r["curves"][-1]["value_loss"]))
+    drift = r["curves"][-1]["eval_error"]  # mean distance from the origin per episode, m
+    assert len(drift) == 2 and all(0.0 < d < 5.0 for d in drift), drift
     pol = load_policy(r["policy"])
     assert pol.obs_dim == 52 and pol.action_dim == 12 and pol.obs_mean.shape == (52,)
     assert pol.obs_var.min() > 0 and not np.allclose(pol.obs_var, 1.0)  # statistics were learned

@@ -66,6 +66,27 @@ def test_gru_memory_resets_at_episode_ends_only_when_asked(reset):
     assert np.all(np.isfinite(np.asarray(m["value_loss"])))
 
 
+@pytest.mark.parametrize("network", ["mlp", "gru"])
+@pytest.mark.parametrize("episode, expected", [(4, 4 + 10.0), (5, 4.0)])
+def test_eval_error_averages_the_tasks_episode_error(network, episode, expected):
+    """Episodes of ``episode`` steps, the eval 4 steps long: one that ended counts with its
+    done metric (4 + 10), one cut off by the eval's end with what it has (4 + 0)."""
+    import dataclasses
+
+    task = dataclasses.replace(_counter_task(length=episode), max_steps=4,
+                               episode_error=lambda m, n: n + 10.0 * m[0])
+    cfg = PPOConfig(**SMALL_GRU) if network == "gru" else PPOConfig(hidden=(8,),
+                                                                    num_minibatches=2)
+    budget = task.budget._replace(num_envs=4, num_steps=8, full_steps=32, chunks=1,
+                                  eval_episodes=4)
+    trainer = make_trainer(task, _observe, _reward, 8, budget, cfg)
+    _, m = trainer.advance(trainer.init(jax.random.split(jax.random.key(0), 2)))
+    np.testing.assert_allclose(np.asarray(m["eval_error"]), [expected, expected])
+    np.testing.assert_allclose(np.asarray(m["eval_length"]), [4.0, 4.0])
+    plain = make_trainer(_counter_task(length=episode), _observe, _reward, 8, budget, cfg)
+    assert "eval_error" not in plain.advance(plain.init(jax.random.split(jax.random.key(0), 1)))[1]
+
+
 def test_update_replays_the_rollout_it_was_collected_with():
     """The PPO update recomputes the GRU over each env's sequence from the rollout's first
     hidden state, resetting where episodes began: it must give the rollout's own outputs."""

@@ -41,3 +41,18 @@ def test_the_cascade_can_gate_on_episode_length(easy):
     bad = evaluate_interface(easy, Interface(easy.default_observation, easy.default_reward),
                              budget._replace(cascade_metric="train_return"))
     assert not bad["ok"] and "eval_success, eval_length" in bad["error"]
+
+
+def test_an_error_gate_passes_at_or_below_its_threshold(easy):
+    import dataclasses
+
+    # error = episode length (>= 1): a gate that read it as "at or above" would pass this
+    task = dataclasses.replace(easy, episode_error=lambda metric_sum, length: length)
+    budget = easy.budget._replace(**{**TINY, "cascade_threshold": 0.5,
+                                     "cascade_metric": "eval_error"})
+    iface = Interface(easy.default_observation, easy.default_reward)
+    r = evaluate_interface(task, iface, budget)
+    assert r["ok"] and r["stage"] == "cascade" and r["passed_cascade"] is False, r.get("error")
+    np.testing.assert_allclose(r["curves"][1]["eval_error"], r["curves"][1]["eval_length"])
+    bad = evaluate_interface(easy, iface, budget)  # a gridworld measures no error
+    assert not bad["ok"] and "defines no episode_error" in bad["error"]
