@@ -120,11 +120,20 @@ def cost_and_time(records: list[dict]) -> str:
 
 
 def learning_curves(record: dict) -> str:
-    """Eval success per seed against steps, and the mean training return (dashed)."""
+    return png(learning_curves_figure(record))
+
+
+def learning_curves_figure(record: dict):
+    """Eval success per seed against steps and the mean training return (dashed); beside
+    them the eval error per seed, where the task measures one (it moves before success)."""
     curves = record.get("curves") or []
     steps = [c.get("steps", i + 1) for i, c in enumerate(curves)]
-    fig, ax = plt.subplots(figsize=(7, 3.2))
-    for s in range(len(curves[0]["eval_success"]) if curves else 0):  # a list per seed
+    error = bool(curves) and all("eval_error" in c for c in curves)
+    fig, axes = plt.subplots(1, 2 if error else 1, figsize=(11 if error else 7, 3.2),
+                             squeeze=False)
+    ax = axes[0][0]
+    seeds = range(len(curves[0]["eval_success"]) if curves else 0)  # a list per seed
+    for s in seeds:
         ax.plot(steps, [c["eval_success"][s] for c in curves], marker=".", label=f"seed {s}")
     ax.set(xlabel="environment steps per seed", ylabel="eval success", ylim=(-0.02, 1.02))
     ax.grid(alpha=0.3)
@@ -133,7 +142,16 @@ def learning_curves(record: dict) -> str:
         twin.plot(steps, [_mean(c["train_return"]) for c in curves], "k--", lw=1)
         twin.set_ylabel("training return (mean, dashed)")
     ax.legend(fontsize=7, loc="upper left")
-    return png(fig)
+    if error:
+        ax = axes[0][1]
+        for s in seeds:
+            ax.plot(steps, [c["eval_error"][s] for c in curves], marker=".", label=f"seed {s}")
+        positive = all(c["eval_error"][s] > 0 for c in curves for s in seeds)
+        ax.set(xlabel="environment steps per seed", ylabel="eval error (task's unit)",
+               yscale="log" if positive else "linear")
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return fig
 
 
 def ablation_chart(rows: list[dict]) -> str:

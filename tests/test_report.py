@@ -80,3 +80,22 @@ def test_report_flags_a_collapse_diffs_the_best_and_escapes_code(tmp_path):
     assert shown.returncode == 0, shown.stderr
     assert "success collapsed c0000: mean success peaked at 1.00" in shown.stdout
     assert "collapsed" in shown.stdout.split("c0000", 1)[1].split("\n", 1)[0]  # its row
+
+
+def test_learning_curves_plot_the_error_beside_success_where_it_was_measured():
+    from limen import figures
+
+    curve = lambda n, err: {"steps": n, "eval_success": [0.0, 0.5],  # noqa: E731
+                            "train_return": [1.0, 2.0], **err}
+    gridworld = {"curves": [curve(1, {}), curve(2, {})]}
+    panda = {"curves": [curve(1, {"eval_error": [0.2, 0.1]}),
+                        curve(2, {"eval_error": [0.05, 0.01]})]}
+    labels = lambda fig: sorted(a.get_ylabel() for a in fig.axes)  # noqa: E731
+    assert labels(figures.learning_curves_figure(gridworld)) == [
+        "eval success", "training return (mean, dashed)"]
+    fig = figures.learning_curves_figure(panda)
+    assert "eval error (task's unit)" in labels(fig)
+    err_ax = next(a for a in fig.axes if a.get_ylabel().startswith("eval error"))
+    assert err_ax.get_yscale() == "log" and len(err_ax.lines) == 2
+    assert list(err_ax.lines[1].get_ydata()) == [0.1, 0.01]
+    assert figures.learning_curves(panda)  # renders
