@@ -91,6 +91,11 @@ def test_prompt_holds_task_parent_scores_top_diverse_and_failure_traces(medium, 
     with pytest.raises(ValueError, match="prompt directory"):
         Templates(tmp_path / "missing")
     assert scores(failed).startswith("failed at stage jit")
+    assert "mean error" not in scores(parent)  # a gridworld measures none
+    for c, e in zip(parent["curves"], (0.31, 0.052, 0.0187)):
+        c["eval_error"] = [e, e]
+    assert "mean error by checkpoint (the task's distance from success, lower is better): " \
+        "0.31 0.052 0.0187" in scores(parent)
 
 
 def _client(cls, url, **kw):

@@ -71,6 +71,10 @@ def scores(record: dict) -> str:
             " (stopped by the cascade: too little success early on)"
         lines.append(f"trained {steps:,} steps per seed{stopped}; success by checkpoint: "
                      + " ".join(f"{s:.2f}" for s in success))
+        if all("eval_error" in c for c in curves):  # moves while success is still 0
+            lines.append("mean error by checkpoint (the task's distance from success, lower "
+                         "is better): " + " ".join(f"{_mean(c['eval_error']):.3g}"
+                                                   for c in curves))
         lines.append(f"episode return (your reward) {ret[0]:.3g} -> {ret[-1]:.3g}, "
                      f"{_trend(ret)}; policy entropy {_mean(curves[0]['entropy']):.2f} -> "
                      f"{_mean(curves[-1]['entropy']):.2f}")
