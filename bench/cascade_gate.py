@@ -5,8 +5,8 @@ budget (run it with the gate lifted: ``--cascade-steps`` = ``--full-steps``).
 
 For every checkpoint and eval curve (success, episode length, error where the task
 measures one) it gives the strictest threshold that still passes every candidate the
-full budget ranks well (final success >= KEEP x the best's), how many of the others it would have stopped, and the share of
-their training it would have saved. A gate that stops a good candidate is no gate: the
+full budget ranks well (final success >= KEEP x the best's), how many of the others it
+would have stopped, and the share of their training it would have saved. A gate that stops a good candidate is no gate: the
 thresholds here never do, on this run. ``Budget(cascade_steps=..., cascade_metric=...,
 cascade_threshold=...)`` in the task file is where the chosen one goes. A gate passes
 values at or above its threshold (at or below for error), so an episode-length gate only
@@ -25,7 +25,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from limen.task import CASCADE_METRICS, LOWER_IS_BETTER  # noqa: E402
+from limen.task import CASCADE_METRICS, LOWER_IS_BETTER, gate_passes  # noqa: E402
 
 
 def full_runs(records: list[dict]) -> list[dict]:
@@ -48,9 +48,9 @@ def gates(records: list[dict], keep: float = 0.5) -> list[dict]:
             if any(metric not in r["curves"][c] for r in runs):
                 continue  # a curve the task (or the run's version) does not measure
             value = np.array([np.mean(r["curves"][c][metric]) for r in runs])
-            sign = -1.0 if metric in LOWER_IS_BETTER else 1.0  # the gate passes sign*v >= sign*t
-            threshold = sign * float((sign * value[good]).min())
-            stopped = (~good) & (sign * value < sign * threshold)
+            worst_good = value[good].max() if metric in LOWER_IS_BETTER else value[good].min()
+            threshold = float(worst_good)
+            stopped = (~good) & ~gate_passes(value, metric, threshold)  # the cascade's own test
             rows.append({"steps": steps, "metric": metric, "threshold": threshold,
                          "good": int(good.sum()), "others": int((~good).sum()),
                          "stopped": int(stopped.sum()),

@@ -268,14 +268,14 @@ def cmd_eval(args) -> int:
         return 2
     try:
         overrides, seed = {**preset_budget, **_budget_overrides(args)}, args.seed
-        if why := task.budget._replace(**overrides).gate_error(task):
+        budget = task.budget._replace(**overrides)
+        if why := budget.gate_error(task):
             raise ValueError(why)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     text = path.read_text()
     reward = Path(args.reward).read_text() if args.reward else text
-    budget = task.budget._replace(**overrides)
     if args.longer is not None:
         if args.longer <= 0:
             print("error: --longer needs a factor above 0", file=sys.stderr)

@@ -358,7 +358,8 @@ def make(max_steps: int = MAX_STEPS, budget=None):
             batch_size=256, num_minibatches=32, epochs=4, policy=(512, 256, 128),
             value=(512, 256, 128), num_evals=20)},
         step_success=step_success,
-        episode_error=lambda metric_sum, length: metric_sum[0] / length,  # mean distance from the origin, m
+        # mean distance from the origin, m: the eval_error curve, which moves before success does
+        episode_error=lambda metric_sum, length: metric_sum[0] / length,
         raw_fields=RAW_FIELDS,
         state_from_raw=mj.state_from_raw,
         raw_from_state=mj.flatten_raw,

@@ -323,7 +323,8 @@ def make(max_steps: int = MAX_STEPS, budget=None):
             batch_size=1024, num_minibatches=32, epochs=8, policy=(32, 32, 32, 32),
             value=(256, 256, 256, 256, 256), num_evals=20)},
         step_success=step_success,
-        episode_error=lambda metric_sum, length: metric_sum[0] / length,  # mean tracking error, m
+        # mean tracking error, m: the eval_error curve, which moves before success does
+        episode_error=lambda metric_sum, length: metric_sum[0] / length,
         raw_fields=RAW_FIELDS,
         state_from_raw=lambda raw: mj.state_from_raw(raw, NESTED),
         raw_from_state=lambda state: mj.flatten_raw(state, NESTED),
