@@ -234,6 +234,41 @@ def eval_metrics(task: Task, success, length, error) -> dict:
     return out
 
 
+def assemble(task: Task, cfg, init_one, update, updates_per_chunk: int, evaluate,
+             chunks: int, cascade_chunks: int, steps_per_chunk: int) -> Trainer:
+    """Both trainers' last step: one seed's ``init``, chunk of ``update`` scans and
+    ``evaluate(runner, key) -> (success, length, error)``, jitted and mapped over seeds."""
+    def train_one(runner):
+        runner, m = jax.lax.scan(update, runner, None, updates_per_chunk)
+        episodes = m[:, 0].sum()
+        return runner, {
+            "train_success": m[:, 1].sum() / jnp.maximum(episodes, 1.0),
+            "train_return": m[:, 2].sum() / jnp.maximum(episodes, 1.0),
+            "train_episodes": episodes,
+            "nonfinite_obs": m[:, 3].mean(),
+            "nonfinite_reward": m[:, 4].mean(),
+            "value_loss": m[:, 5].mean(),
+            "entropy": m[:, 6].mean(),
+        }
+
+    def eval_one(runner):
+        """The runner's next key and the eval metrics (reads the runner, does not donate it)."""
+        key, k_eval = jax.random.split(runner.key)
+        return key, eval_metrics(task, *evaluate(runner, k_eval))
+
+    def advance_one(runner):
+        runner, m = train_one(runner)
+        key, e = eval_one(runner)
+        return runner._replace(key=key), {**e, **m}
+
+    over_seeds = _seed_map(cfg.seed_batching)
+    return Trainer(jax.jit(over_seeds(init_one)),
+                   jax.jit(over_seeds(advance_one), donate_argnums=0),
+                   chunks, cascade_chunks, steps_per_chunk,
+                   jax.jit(over_seeds(train_one), donate_argnums=0),
+                   jax.jit(over_seeds(eval_one)))
+
+
 def _tree_where(cond, a, b):
     def pick(x, y):
         c = jnp.reshape(cond, cond.shape + (1,) * (x.ndim - cond.ndim))
@@ -473,36 +508,9 @@ def make_trainer(task: Task, observe, reward, obs_dim: int, budget: Budget,
         err = err + (1.0 - over) * episode_error(metric, length)
         return jnp.mean(won), jnp.mean(ep_len), jnp.mean(err)
 
-    def train_one(runner: Runner):
-        runner, m = jax.lax.scan(update, runner, None, updates_per_chunk)
-        episodes = m[:, 0].sum()
-        return runner, {
-            "train_success": m[:, 1].sum() / jnp.maximum(episodes, 1.0),
-            "train_return": m[:, 2].sum() / jnp.maximum(episodes, 1.0),
-            "train_episodes": episodes,
-            "nonfinite_obs": m[:, 3].mean(),
-            "nonfinite_reward": m[:, 4].mean(),
-            "value_loss": m[:, 5].mean(),
-            "entropy": m[:, 6].mean(),
-        }
-
-    def eval_one(runner: Runner):
-        """The runner's next key and the eval metrics (reads the runner, does not donate it)."""
-        key, k_eval = jax.random.split(runner.key)
-        success, length, error = evaluate(runner.params, runner.obs_stats, k_eval)
-        return key, eval_metrics(task, success, length, error)
-
-    def advance_one(runner: Runner):
-        runner, m = train_one(runner)
-        key, e = eval_one(runner)
-        return runner._replace(key=key), {**e, **m}
-
-    over_seeds = _seed_map(cfg.seed_batching)
-    return Trainer(jax.jit(over_seeds(init_one)),
-                   jax.jit(over_seeds(advance_one), donate_argnums=0),
-                   chunks, cascade_chunks, updates_per_chunk * batch,
-                   jax.jit(over_seeds(train_one), donate_argnums=0),
-                   jax.jit(over_seeds(eval_one)))
+    return assemble(task, cfg, init_one, update, updates_per_chunk,
+                    lambda runner, key: evaluate(runner.params, runner.obs_stats, key),
+                    chunks, cascade_chunks, updates_per_chunk * batch)
 
 
 def compile_threads() -> int:

@@ -104,9 +104,8 @@ def replay_sequence(params, h0, inputs, starts, reset: bool):
 
 
 def make_recurrent_trainer(task: Task, observe, reward, obs_dim: int, budget: Budget, cfg):
-    from limen.ppo import (Trainer, _finite, _seed_map,  # the shared plan, batching
-                           _tree_where, episode_step, error_of, eval_metrics, gae,
-                           plan)
+    from limen.ppo import (_finite, _tree_where, assemble, episode_step,  # shared parts
+                           error_of, gae, plan)
 
     if not task.discrete:
         raise ValueError("network 'gru' needs discrete actions: the reference trains its "
@@ -262,32 +261,6 @@ def make_recurrent_trainer(task: Task, observe, reward, obs_dim: int, budget: Bu
             return (length < task.max_steps).astype(jnp.float32)
         return v_success(metric, length, last).astype(jnp.float32)
 
-    def train_one(runner):
-        runner, m = jax.lax.scan(update, runner, None, updates_per_chunk)
-        episodes = m[:, 0].sum()
-        return runner, {
-            "train_success": m[:, 1].sum() / jnp.maximum(episodes, 1.0),
-            "train_return": m[:, 2].sum() / jnp.maximum(episodes, 1.0),
-            "train_episodes": episodes,
-            "nonfinite_obs": m[:, 3].mean(),
-            "nonfinite_reward": m[:, 4].mean(),
-            "value_loss": m[:, 5].mean(),
-            "entropy": m[:, 6].mean(),
-        }
-
-    def eval_one(runner):
-        key, k_eval = jax.random.split(runner.key)
-        success, length, error = evaluate(runner.params, k_eval)
-        return key, eval_metrics(task, success, length, error)
-
-    def advance_one(runner):
-        runner, m = train_one(runner)
-        key, e = eval_one(runner)
-        return runner._replace(key=key), {**e, **m}
-
-    over_seeds = _seed_map(cfg.seed_batching)
-    return Trainer(jax.jit(over_seeds(init_one)),
-                   jax.jit(over_seeds(advance_one), donate_argnums=0),
-                   chunks, cascade_chunks, updates_per_chunk * E * T,
-                   jax.jit(over_seeds(train_one), donate_argnums=0),
-                   jax.jit(over_seeds(eval_one)))
+    return assemble(task, cfg, init_one, update, updates_per_chunk,
+                    lambda runner, key: evaluate(runner.params, key),
+                    chunks, cascade_chunks, updates_per_chunk * E * T)
