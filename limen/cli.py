@@ -335,22 +335,16 @@ def cmd_eval(args) -> int:
 def cmd_show(args) -> int:
     from rich.console import Console
 
-    from limen.archive import Archive
     from limen.display import archive_table, candidates_table, hacking_lines
-    from limen.hacking import annotate
-    from limen.store import RunStore
+    from limen.store import load_run
 
-    store = RunStore(args.run)
-    if not store.exists():
-        print(f"error: no run at {args.run}", file=sys.stderr)
+    try:
+        run = load_run(args.run)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
         return 2
-    records = [r if "hacking" in r else annotate(r) for r in store.load()]  # older runs
-    archive = Archive()
-    for r in records:
-        if r.get("ok") and r.get("obs_dim") is not None:
-            archive.add(r)
+    records, archive, settings = run["records"], run["archive"], run["settings"]
     console = Console(width=max(Console().width, 140))
-    settings = store.settings()
     console.print(f"run {args.run}: task {settings['task']}, mutator {settings['mutator']}, "
                   f"{len(records)} candidates")
     console.print(candidates_table(records))

@@ -14,9 +14,8 @@ import json
 from pathlib import Path
 
 from limen import figures
-from limen.archive import Archive
-from limen.hacking import annotate, describe
-from limen.store import RunStore
+from limen.hacking import describe
+from limen.store import load_run
 
 CHECK_FIGURES = """<script>
 window.addEventListener("load", () => {
@@ -34,21 +33,6 @@ pre { background: #f6f6f6; padding: .6em; overflow-x: auto; font-size: 12px; }
 .warn { color: #a05a00; } figure { margin: .5em 0; } img { max-width: 100%; }
 h2 { border-bottom: 2px solid #ddd; }
 </style>"""
-
-
-def load_run(path: str | Path) -> dict:
-    store = RunStore(path)
-    if not store.exists():
-        raise ValueError(f"no run at {path} (no run.json)")
-    records = [r if "hacking" in r else annotate(r) for r in store.load()]
-    archive = Archive()
-    for r in records:
-        if r.get("ok") and r.get("obs_dim") is not None:
-            archive.add(r)
-    scored = list(archive.cells.values())
-    best = max(scored, key=lambda r: (r["fitness"], -r["iteration"])) if scored else None
-    return {"path": Path(path), "name": Path(path).name, "settings": store.settings(),
-            "records": records, "archive": archive, "best": best}
 
 
 def _e(x) -> str:

@@ -92,3 +92,23 @@ class RunStore:
         path = self.root / "llm" / f"{cid}.json"
         atomic_write(path, json.dumps(transcript, indent=1) + "\n")
         return path
+
+
+def load_run(path: str | Path) -> dict:
+    """A run's settings, its records (hacking annotated where older runs lack it), its
+    archive and best elite: what ``limen show`` and ``limen report`` read."""
+    from limen.archive import Archive
+    from limen.hacking import annotate
+
+    store = RunStore(path)
+    if not store.exists():
+        raise ValueError(f"no run at {path} (no run.json)")
+    records = [r if "hacking" in r else annotate(r) for r in store.load()]
+    archive = Archive()
+    for r in records:
+        if r.get("ok") and r.get("obs_dim") is not None:
+            archive.add(r)
+    scored = list(archive.cells.values())
+    best = max(scored, key=lambda r: (r["fitness"], -r["iteration"])) if scored else None
+    return {"path": Path(path), "name": Path(path).name, "settings": store.settings(),
+            "records": records, "archive": archive, "best": best}

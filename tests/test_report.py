@@ -10,7 +10,7 @@ from conftest import TINY
 from test_evolve import SYNTAX, Scripted
 
 from limen.evolve import Evolution, Settings
-from limen.report import load_run
+from limen.store import load_run
 from limen.store import RunStore
 
 
