@@ -1,13 +1,15 @@
 """Where a task's cascade gate belongs, from a run whose candidates all trained the full
 budget (run it with the gate lifted: ``--cascade-steps`` = ``--full-steps``).
 
-    python bench/cascade_gate.py RUN [--keep 0.5] [--json OUT]
+    python bench/cascade_gate.py RUN [--keep 0.5] [--margin 0.1] [--json OUT]
 
 For every checkpoint and eval curve (success, episode length, error where the task
 measures one) it gives the strictest threshold that still passes every candidate the
 full budget ranks well (final success >= KEEP x the best's), how many of the others it
-would have stopped, and the share of their training it would have saved. A gate that stops a good candidate is no gate: the
-thresholds here never do, on this run. ``Budget(cascade_steps=..., cascade_metric=...,
+would have stopped, and the share of their training it would have saved. A gate that stops
+a good candidate is no gate: the thresholds here never do, on this run. ``--margin M``
+loosens each threshold by M of its value (a good candidate on fresh seeds lands a little
+below its run's curve), so it stops fewer. ``Budget(cascade_steps=..., cascade_metric=...,
 cascade_threshold=...)`` in the task file is where the chosen one goes. A gate passes
 values at or above its threshold (at or below for error), so an episode-length gate only
 means something where surviving is the goal (Go1), not where reaching a goal ends the
@@ -33,7 +35,7 @@ def full_runs(records: list[dict]) -> list[dict]:
     return [r for r in records if r.get("ok") and r.get("stage") == "full" and r.get("curves")]
 
 
-def gates(records: list[dict], keep: float = 0.5) -> list[dict]:
+def gates(records: list[dict], keep: float = 0.5, margin: float = 0.0) -> list[dict]:
     runs = full_runs(records)
     if len(runs) < 2:
         raise ValueError(f"{len(runs)} candidates trained the full budget: a gate needs >= 2")
@@ -49,7 +51,8 @@ def gates(records: list[dict], keep: float = 0.5) -> list[dict]:
                 continue  # a curve the task (or the run's version) does not measure
             value = np.array([np.mean(r["curves"][c][metric]) for r in runs])
             worst_good = value[good].max() if metric in LOWER_IS_BETTER else value[good].min()
-            threshold = float(worst_good)
+            loosen = 1 + margin if metric in LOWER_IS_BETTER else 1 - margin
+            threshold = float(worst_good * loosen)
             stopped = (~good) & ~gate_passes(value, metric, threshold)  # the cascade's own test
             rows.append({"steps": steps, "metric": metric, "threshold": threshold,
                          "good": int(good.sum()), "others": int((~good).sum()),
@@ -69,13 +72,17 @@ def main():
     p.add_argument("run")
     p.add_argument("--keep", type=float, default=0.5,
                    help="a candidate ranks well if its final success >= KEEP x the best's")
+    p.add_argument("--margin", type=float, default=0.0,
+                   help="loosen each threshold by this fraction of its value (0.1: 10 %%)")
     p.add_argument("--json", default=None)
     a = p.parse_args()
+    if not 0 <= a.margin < 1:
+        p.error("--margin must be in [0, 1)")
     from limen.store import RunStore
 
     records = RunStore(a.run).load()
     try:
-        rows = gates(records, a.keep)
+        rows = gates(records, a.keep, a.margin)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -69,3 +69,16 @@ def test_an_error_curve_gates_at_or_below_the_worst_good_candidates_error():
     assert best_gate(list(by.values()))["metric"] == "eval_error"
     del run[0]["curves"][0]["eval_error"]  # a run grown before the curve existed
     assert (1000, "eval_error") not in {(r["steps"], r["metric"]) for r in gates(run)}
+
+
+def test_a_margin_loosens_the_threshold_in_the_metrics_own_direction():
+    loose = {(r["steps"], r["metric"]): r for r in gates(RUN, keep=0.5, margin=0.4)}
+    assert loose[(2000, "eval_length")]["threshold"] == pytest.approx(180.0 * 0.6)
+    assert loose[(2000, "eval_length")]["stopped"] == 0  # 110 and 120 pass 108; not 180
+    run = [candidate(i, final, [500] * 2) for i, final in enumerate([0.6, 0.0])]
+    for r, e in zip(run, (0.04, 0.048)):
+        r["curves"][0]["eval_error"] = [e, e]
+    tight = {r["metric"]: r for r in gates(run)}["eval_error"]
+    loose = {r["metric"]: r for r in gates(run, margin=0.25)}["eval_error"]
+    assert (tight["threshold"], tight["stopped"]) == (0.04, 1)
+    assert loose["threshold"] == pytest.approx(0.05) and loose["stopped"] == 0
