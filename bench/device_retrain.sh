@@ -2,6 +2,8 @@
 # Re-trains one interface on 5 fresh seeds in one device call (issue 12's check that an
 # evolved reward is not farmed): at the budget on key(1000), or at F x the budget on
 # key(2000), the seeds the gridworld re-trainings used. Gate off: every seed trains all.
+# For Go1 and Panda (constant learning rate) the Fx run also reports its checkpoint at the
+# budget, `at_budget`: the 1x training on the same seeds, so F=2 alone gives both.
 #
 #   . bench/device_setup.sh
 #   bash bench/device_retrain.sh OUTDIR TASK INTERFACE [F] [limen eval args...]
@@ -30,5 +32,8 @@ import json, sys
 r = json.load(open(sys.argv[1]))
 print("success", r.get("fitness"), "per seed", r.get("per_seed"), "timings", r.get("timings"),
       "hacking", r.get("hacking"))
+if r.get("at_budget"):
+    a = r["at_budget"]
+    print("at the budget", a["steps"], "steps: success", a["fitness"], "per seed", a["per_seed"])
 PY
 exit $rc

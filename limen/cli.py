@@ -280,6 +280,7 @@ def cmd_eval(args) -> int:
         if args.longer <= 0:
             print("error: --longer needs a factor above 0", file=sys.stderr)
             return 2
+        budget_1x = budget
         budget, seed = budget.longer(args.longer), args.seed + FRESH_SEEDS
         overrides = budget._asdict()
         print(f"re-training at {args.longer:g}x the budget ({budget.full_steps:,} steps per "
@@ -306,6 +307,8 @@ def cmd_eval(args) -> int:
                                     config_for(task, **ppo), seed=seed, policy_dir=policy_dir,
                                     progress=_print_chunks)
     annotate(result)
+    if args.longer is not None and result["ok"]:
+        _read_the_budget_inside(result, budget_1x, budget, config_for(task, **ppo))
     if args.json:
         print(json.dumps(result), file=args.json_out, flush=True)
     if not result["ok"]:
@@ -329,7 +332,30 @@ def cmd_eval(args) -> int:
         hacked = describe(result.get("hacking"))
         if hacked:
             print(f"warning: possible reward hacking: {hacked}")
+        if at := result.get("at_budget"):
+            seeds = ", ".join(f"{s:.3f}" for s in at["per_seed"])
+            print(f"at the budget ({at['steps']:,} steps per seed, checkpoint "
+                  f"{at['checkpoint']}, the same seeds): success {at['fitness']:.3f} "
+                  f"(per seed {seeds})")
     return 0
+
+
+def _read_the_budget_inside(result: dict, budget_1x, budget, cfg) -> None:
+    """``result["at_budget"]``: a longer re-training's checkpoint that is exactly a whole
+    training at the budget on the same seeds (see ``ppo.prefix_checkpoint``), so one run
+    tells 1x from Fx without the seed-to-seed spread of two runs."""
+    from limen.ppo import prefix_checkpoint
+
+    c = prefix_checkpoint(budget_1x, budget, cfg)
+    if c is None or c > len(result["curves"]):
+        result["notes"].append("no checkpoint of this re-training is a training at the "
+                               "budget (the learning rate anneals over the whole run, or the "
+                               "chunks differ in size)")
+        return
+    point = result["curves"][c - 1]
+    per_seed = [float(x) for x in point["eval_success"]]
+    result["at_budget"] = {"checkpoint": c, "steps": point["steps"], "per_seed": per_seed,
+                           "fitness": sum(per_seed) / len(per_seed)}
 
 
 def cmd_show(args) -> int:

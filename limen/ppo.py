@@ -291,6 +291,19 @@ def plan(budget: Budget, rollouts: int = 1):
     return chunks, updates_per_chunk, min(max(cascade, 1), chunks)
 
 
+def prefix_checkpoint(shorter: Budget, longer: Budget, cfg: PPOConfig) -> int | None:
+    """The checkpoint (chunks done) at which a ``longer`` training on the same seeds has
+    done exactly the whole ``shorter`` one, or None. It needs a learning rate that does not
+    anneal (the schedule spans the whole run) and chunks of the same size: then one 2x
+    re-training also gives the 1x result on its seeds (``limen eval --longer 2``)."""
+    same = ("num_envs", "num_steps", "seeds", "eval_episodes")
+    if cfg.anneal_lr or any(getattr(shorter, k) != getattr(longer, k) for k in same):
+        return None
+    k = cfg.rollouts_per_update
+    (c1, u1, _), (c2, u2, _) = plan(shorter, k), plan(longer, k)
+    return c1 if u1 == u2 and c1 <= c2 else None
+
+
 NETWORKS, SUCCESS_RULES = ("mlp", "gru"), ("task", "before_limit", "step_fraction")
 
 

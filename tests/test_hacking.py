@@ -141,6 +141,35 @@ def test_eval_longer_retrains_on_fresh_seeds(tmp_path, easy):
     n = len(result["curves"])
     assert len(told) == n and told[-1].startswith(f"full {n}/{n}: 2,048 steps per seed")
     assert "[" + " ".join(f"{s:.2f}" for s in result["per_seed"]) + "]" in told[-1]
+    # gridworld PPO anneals its learning rate over the whole run: no 1x inside the 2x
+    assert "at_budget" not in result and any("anneals" in n for n in result["notes"])
     bad = subprocess.run([sys.executable, "-m", "limen.cli", "eval", "--task", "gridworld-easy",
                           "--interface", str(f), "--longer", "0"], capture_output=True, text=True)
     assert bad.returncode == 2 and "--longer needs a factor above 0" in bad.stderr
+
+
+def test_an_unannealed_2x_training_passes_through_the_whole_1x_training(easy):
+    """Where the learning rate is constant (Go1, Panda), a 2x re-training's checkpoint at
+    the budget is the 1x training on the same seeds, to the bit: one run gives both."""
+    from limen.evaluate import evaluate_interface
+    from limen.ppo import config_for, prefix_checkpoint
+    from limen.program import Interface
+
+    iface = Interface(easy.default_observation, easy.default_reward)
+    budget = easy.budget._replace(**TINY)
+    cfg = config_for(easy, anneal_lr=False)
+    c = prefix_checkpoint(budget, budget.longer(2), cfg)
+    assert c == 4 and prefix_checkpoint(budget, budget.longer(2), config_for(easy)) is None
+    one = evaluate_interface(easy, iface, budget, cfg, seed=1000)
+    two = evaluate_interface(easy, iface, budget.longer(2), cfg, seed=1000)
+    assert len(one["curves"]) == c and len(two["curves"]) == 2 * c
+    assert two["curves"][c - 1] == one["curves"][-1]  # every metric, every seed
+    assert two["curves"][c]["value_loss"] != one["curves"][-1]["value_loss"]  # it goes on
+    from limen.cli import _read_the_budget_inside  # what `limen eval --longer 2` reports
+    _read_the_budget_inside(two, budget, budget.longer(2), cfg)
+    assert two["at_budget"] == {"checkpoint": c, "steps": one["steps_per_seed"],
+                                "per_seed": one["per_seed"], "fitness": one["fitness"]}
+    for task in ("go1-push", "panda-track"):  # their budgets and PPO settings as shipped
+        from limen.task import load_task
+        t = load_task(task)
+        assert prefix_checkpoint(t.budget, t.budget.longer(2), config_for(t)) == t.budget.chunks
