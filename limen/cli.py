@@ -248,7 +248,7 @@ def _print_chunks(**event) -> None:
 
 
 def cmd_eval(args) -> int:
-    from limen.evaluate import evaluate_interface
+    from limen.evaluate import evaluate_interface, read_at_budget
     from limen.hacking import annotate, describe
     from limen.ppo import config_for
     from limen.program import Interface
@@ -288,6 +288,7 @@ def cmd_eval(args) -> int:
               f"{budget.seeds}) (the run's were key({args.seed}))",
               flush=True)  # with --json, sys.stdout is stderr here (main)
     policy_dir = str(Path(args.policy).resolve()) if args.policy else None
+    cfg = config_for(task, **ppo)
     if not args.no_sandbox:
         from limen.sandbox import Limits, Worker
         from limen.task import worker_env
@@ -303,12 +304,11 @@ def cmd_eval(args) -> int:
             return 3
         result = out.value
     else:
-        result = evaluate_interface(task, Interface(text, reward), budget,
-                                    config_for(task, **ppo), seed=seed, policy_dir=policy_dir,
-                                    progress=_print_chunks)
+        result = evaluate_interface(task, Interface(text, reward), budget, cfg, seed=seed,
+                                    policy_dir=policy_dir, progress=_print_chunks)
     annotate(result)
     if args.longer is not None and result["ok"]:
-        _read_the_budget_inside(result, budget_1x, budget, config_for(task, **ppo))
+        read_at_budget(result, budget_1x, budget, cfg)
     if args.json:
         print(json.dumps(result), file=args.json_out, flush=True)
     if not result["ok"]:
@@ -338,24 +338,6 @@ def cmd_eval(args) -> int:
                   f"{at['checkpoint']}, the same seeds): success {at['fitness']:.3f} "
                   f"(per seed {seeds})")
     return 0
-
-
-def _read_the_budget_inside(result: dict, budget_1x, budget, cfg) -> None:
-    """``result["at_budget"]``: a longer re-training's checkpoint that is exactly a whole
-    training at the budget on the same seeds (see ``ppo.prefix_checkpoint``), so one run
-    tells 1x from Fx without the seed-to-seed spread of two runs."""
-    from limen.ppo import prefix_checkpoint
-
-    c = prefix_checkpoint(budget_1x, budget, cfg)
-    if c is None or c > len(result["curves"]):
-        result["notes"].append("no checkpoint of this re-training is a training at the "
-                               "budget (the learning rate anneals over the whole run, or the "
-                               "chunks differ in size)")
-        return
-    point = result["curves"][c - 1]
-    per_seed = [float(x) for x in point["eval_success"]]
-    result["at_budget"] = {"checkpoint": c, "steps": point["steps"], "per_seed": per_seed,
-                           "fitness": sum(per_seed) / len(per_seed)}
 
 
 def cmd_show(args) -> int:

@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from limen.ppo import PPOConfig, compile_trainer, config_for, make_trainer
+from limen.ppo import PPOConfig, compile_trainer, config_for, make_trainer, prefix_checkpoint
 from limen.program import Interface, Rejected, check_interface, run_checks, trace_interface
 from limen.task import Budget, Task, gate_passes
 
@@ -172,6 +172,23 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
     if last and max(last.get("nonfinite_reward", [0])) > 0:
         out["notes"].append("compute_reward gave NaN/inf during training (replaced by 0)")
     return out
+
+
+def read_at_budget(result: dict, shorter: Budget, longer: Budget, cfg: PPOConfig) -> dict:
+    """``result["at_budget"]`` of a ``longer`` re-training: its checkpoint that is exactly
+    a whole ``shorter`` training on the same seeds (``ppo.prefix_checkpoint``), so one run
+    tells 1x from Fx without the seed-to-seed spread of two; else a note says why not."""
+    c = prefix_checkpoint(shorter, longer, cfg)
+    if c is None or c > len(result["curves"]):
+        result["notes"].append("no checkpoint of this re-training is a training at the "
+                               "budget (the learning rate anneals over the whole run, or the "
+                               "chunks differ in size)")
+        return result
+    point = result["curves"][c - 1]
+    per_seed = [float(x) for x in point["eval_success"]]
+    result["at_budget"] = {"checkpoint": c, "steps": point["steps"], "per_seed": per_seed,
+                           "fitness": sum(per_seed) / len(per_seed)}
+    return result
 
 
 def save_best_policy(directory, task: Task, interface: Interface, checked, runner, out: dict,

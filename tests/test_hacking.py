@@ -151,7 +151,7 @@ def test_eval_longer_retrains_on_fresh_seeds(tmp_path, easy):
 def test_an_unannealed_2x_training_passes_through_the_whole_1x_training(easy):
     """Where the learning rate is constant (Go1, Panda), a 2x re-training's checkpoint at
     the budget is the 1x training on the same seeds, to the bit: one run gives both."""
-    from limen.evaluate import evaluate_interface
+    from limen.evaluate import evaluate_interface, read_at_budget
     from limen.ppo import config_for, prefix_checkpoint
     from limen.program import Interface
 
@@ -165,8 +165,7 @@ def test_an_unannealed_2x_training_passes_through_the_whole_1x_training(easy):
     assert len(one["curves"]) == c and len(two["curves"]) == 2 * c
     assert two["curves"][c - 1] == one["curves"][-1]  # every metric, every seed
     assert two["curves"][c]["value_loss"] != one["curves"][-1]["value_loss"]  # it goes on
-    from limen.cli import _read_the_budget_inside  # what `limen eval --longer 2` reports
-    _read_the_budget_inside(two, budget, budget.longer(2), cfg)
+    read_at_budget(two, budget, budget.longer(2), cfg)  # what `limen eval --longer 2` reports
     assert two["at_budget"] == {"checkpoint": c, "steps": one["steps_per_seed"],
                                 "per_seed": one["per_seed"], "fitness": one["fitness"]}
     for task in ("go1-push", "panda-track"):  # their budgets and PPO settings as shipped

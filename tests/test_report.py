@@ -10,8 +10,7 @@ from conftest import TINY
 from test_evolve import SYNTAX, Scripted
 
 from limen.evolve import Evolution, Settings
-from limen.store import load_run
-from limen.store import RunStore
+from limen.store import RunStore, load_run
 
 
 def test_report_of_a_tiny_run_opens_without_console_errors(tmp_path):
