@@ -74,7 +74,7 @@ def _gate(point: dict, budget: Budget) -> float:
 
 def evaluate_interface(task: Task, interface: Interface, budget: Budget | None = None,
                        cfg: PPOConfig | None = None, seed: int = 0, progress=None,
-                       policy_dir=None) -> dict:
+                       policy_dir=None, go_on=None) -> dict:
     """Check, then train all seeds through the cascade and, if it passes, the full budget.
 
     Returns a JSON-ready dict. A rejected or failed candidate is a result with
@@ -86,6 +86,10 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
     and each finished chunk again with ``point`` (steps, per-seed success, episode length
     and, where the task has one, error; seconds of training): a run stopped part-way has
     told its curve so far.
+    ``go_on=(chunks, wants, seconds)``: where the full budget passed and ``wants(out)``,
+    the same runners train ``chunks`` chunks more (for a constant learning rate, that is
+    a longer training on the same seeds) while the whole job stays within ``seconds``;
+    ``out["continued"]`` tells it (:func:`continue_training`).
     """
     budget = budget or task.budget
     cfg = cfg or config_for(task)
@@ -135,17 +139,10 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
         per_seed = np.zeros(budget.seeds)
         for chunk in range(trainer.chunks):
             stage = "cascade" if chunk < trainer.cascade_chunks else "full"
-            say(stage=stage, chunk=chunk + 1, chunks=trainer.chunks)
-            runner, m = advance(runner)
-            m = {k: np.asarray(v).tolist() for k, v in m.items()}
-            m["steps"] = (chunk + 1) * trainer.steps_per_chunk
+            runner, m = _chunk(advance, runner, trainer.steps_per_chunk, chunk, trainer.chunks,
+                               stage, say, run_t0)
             out["curves"].append(m)
             per_seed = np.asarray(m["eval_success"])
-            point = {"steps": m["steps"], "success": m["eval_success"],
-                     "length": m["eval_length"], "run_s": time.perf_counter() - run_t0}
-            if "eval_error" in m:
-                point["error"] = m["eval_error"]
-            say(stage=stage, chunk=chunk + 1, chunks=trainer.chunks, point=point)
             if chunk + 1 == trainer.cascade_chunks and trainer.cascade_chunks < trainer.chunks:
                 if not gate_passes(_gate(m, budget), budget.cascade_metric,
                                    budget.cascade_threshold):
@@ -165,6 +162,11 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
                             "(the NumPy runner and the ROS nodes run MLP policies)")
     elif policy_dir is not None and out["ok"]:
         out["policy"] = str(save_best_policy(policy_dir, task, interface, checked, runner, out, cfg))
+    if go_on is not None and out["ok"] and out["stage"] == "full" and go_on[1](out):
+        out["continued"] = continue_training(advance, runner, trainer.steps_per_chunk,
+                                             len(out["curves"]), go_on[0], say,
+                                             t0 + go_on[2] - time.perf_counter(),
+                                             out["timings"]["run_s"] / len(out["curves"]))
     out["timings"]["total_s"] = time.perf_counter() - t0
     last = out["curves"][-1] if out["curves"] else {}
     if last and max(last.get("nonfinite_obs", [0])) > 0:
@@ -172,6 +174,50 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
     if last and max(last.get("nonfinite_reward", [0])) > 0:
         out["notes"].append("compute_reward gave NaN/inf during training (replaced by 0)")
     return out
+
+
+def _chunk(advance, runner, steps_per_chunk: int, chunk: int, chunks: int, stage: str, say,
+           run_t0: float):
+    """Train one chunk, evaluate, and tell it: the runner and the checkpoint's metrics."""
+    say(stage=stage, chunk=chunk + 1, chunks=chunks)
+    runner, m = advance(runner)
+    m = {k: np.asarray(v).tolist() for k, v in m.items()}
+    m["steps"] = (chunk + 1) * steps_per_chunk
+    point = {"steps": m["steps"], "success": m["eval_success"], "length": m["eval_length"],
+             "run_s": time.perf_counter() - run_t0}
+    if "eval_error" in m:
+        point["error"] = m["eval_error"]
+    say(stage=stage, chunk=chunk + 1, chunks=chunks, point=point)
+    return runner, m
+
+
+def continue_training(advance, runner, steps_per_chunk: int, done: int, more: int, say,
+                      seconds: float, chunk_s: float = 0.0) -> dict:
+    """Train a finished run's runners ``more`` chunks on: a result like a training's
+    (``ok``, ``fitness``, ``per_seed``, ``steps_per_seed``, ``curves`` of the new chunks).
+    It stops rather than start a chunk it has no time left for (the estimate: the slowest
+    chunk so far, or ``chunk_s``): the caller keeps the training it has and can run the
+    longer one on its own, so the job's time limit never costs the first result."""
+    t0, curves, slowest = time.perf_counter(), [], chunk_s
+    try:
+        for chunk in range(done, done + more):
+            left = seconds - (time.perf_counter() - t0)
+            if slowest * 1.5 > left or left <= 0:
+                return {"ok": False, "stage": "longer", "curves": curves,
+                        "error": f"stopped after {chunk} of {done + more} chunks: "
+                                 f"{max(left, 0):.0f} s left of the job's time limit"}
+            start = time.perf_counter()
+            runner, m = _chunk(advance, runner, steps_per_chunk, chunk, done + more, "longer",
+                               say, t0)
+            slowest = max(slowest, time.perf_counter() - start)
+            curves.append(m)
+    except Exception as e:
+        return {"ok": False, "stage": "longer", "curves": curves,
+                "error": f"{type(e).__name__}: {e}"}
+    per_seed = [float(x) for x in curves[-1]["eval_success"]]
+    return {"ok": True, "stage": "full", "fitness": sum(per_seed) / len(per_seed),
+            "per_seed": per_seed, "steps_per_seed": curves[-1]["steps"], "curves": curves,
+            "timings": {"run_s": time.perf_counter() - t0}}
 
 
 def read_at_budget(result: dict, shorter: Budget, longer: Budget, cfg: PPOConfig) -> dict:

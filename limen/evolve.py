@@ -8,6 +8,7 @@ the killed one stopped and never evaluates a finished candidate again.
 
 from __future__ import annotations
 
+import bisect
 import datetime as dt
 import os
 import random
@@ -55,15 +56,35 @@ class Settings:
 
 
 def evaluate_job(task: str, observation: str, reward: str, budget: dict, ppo: dict, seed: int,
-                 progress=None, policy_dir: str | None = None) -> dict:
-    """What the sandboxed worker runs for one candidate."""
+                 progress=None, policy_dir: str | None = None, longer: dict | None = None) -> dict:
+    """What the sandboxed worker runs for one candidate. ``longer`` (--fitness robust):
+    ``factor``, the archive's ``obs_edges`` and, per observation bin, the ``bars`` (a
+    cell's fitness, None if empty) of the candidate's reward bin, and ``seconds``."""
     from limen.evaluate import evaluate_interface
     from limen.ppo import config_for
 
     t = load_task(task)
     cfg = config_for(t, **ppo)
-    return evaluate_interface(t, Interface(observation, reward), t.budget._replace(**budget),
-                              cfg, seed=seed, progress=progress, policy_dir=policy_dir)
+    b = t.budget._replace(**budget)
+    return evaluate_interface(t, Interface(observation, reward), b, cfg, seed=seed,
+                              progress=progress, policy_dir=policy_dir,
+                              go_on=longer and _go_on(b, cfg, **longer))
+
+
+def _go_on(budget, cfg, factor: float, obs_edges: list, bars: list, seconds: float):
+    """``evaluate_interface``'s ``go_on`` for a candidate that would enter the archive,
+    where the learning rate is constant: the 2x training goes on from the 1x one, in the
+    same job, with no second compile and no second 1x. None where it anneals."""
+    from limen.ppo import plan, prefix_checkpoint
+
+    c = prefix_checkpoint(budget, budget.longer(factor), cfg)
+    if c is None:
+        return None
+
+    def enters(out):
+        bar = bars[bisect.bisect_right(obs_edges, out["obs_dim"])]
+        return bar is None or out["fitness"] > bar
+    return plan(budget.longer(factor), cfg.rollouts_per_update)[0] - c, enters, seconds
 
 
 def _now() -> str:
@@ -178,17 +199,19 @@ class Evolution:
         worker = worker or self.worker
         result = self._train(record, worker, self.s.budget,
                              str(self.store.root / "policies" / record["id"])
-                             if self.s.save_policies else None)
+                             if self.s.save_policies else None,
+                             self._longer(record) if self.s.fitness == "robust" else None)
         if self.s.fitness == "robust" and result.get("ok"):
             self._robust(record, result, worker)
         return result
 
-    def _train(self, record: dict, worker: Worker, budget: dict, policy_dir=None) -> dict:
+    def _train(self, record: dict, worker: Worker, budget: dict, policy_dir=None,
+               longer: dict | None = None) -> dict:
         out = worker.run(
             "limen.evolve:evaluate_job",
             {"task": self.s.task, "observation": record["observation"],
              "reward": record["reward"], "budget": budget, "ppo": self.s.ppo,
-             "seed": self.s.seed, "policy_dir": policy_dir},
+             "seed": self.s.seed, "policy_dir": policy_dir, "longer": longer},
             on_progress=lambda **m: self.emit("stage", id=record["id"], **m))
         result = out.value if out.ok else {
             "ok": False, "stage": "sandbox", "error": out.error, "trace": out.trace,
@@ -202,17 +225,38 @@ class Evolution:
         old = self.archive.cells.get(self.archive.cell(result["obs_dim"], result["reward_nodes"]))
         return old is None or result["fitness"] > old["fitness"]
 
+    def _longer(self, record: dict) -> dict:
+        """What the worker needs to decide alone whether a candidate would enter the
+        archive, and so go on to 2x (``evaluate_job``): its reward bin's cells."""
+        row = self.archive.cell(0, reward_node_count(record["reward"]))[1]
+        bars = [(self.archive.cells.get((i, row)) or {}).get("fitness")
+                for i in range(self.archive.shape[0])]
+        return {"factor": 2, "obs_edges": list(self.archive.obs_edges), "bars": bars,
+                "seconds": 0.95 * self.s.seconds}
+
     def _robust(self, record: dict, result: dict, worker: Worker) -> None:
         """--fitness robust: the lower of the final success and the success of the same
         seeds trained at 2x the budget; that second run only for a full-budget candidate
-        that would enter the archive (the others could not matter)."""
+        that would enter the archive (the others could not matter). With a constant
+        learning rate the worker went on to 2x in the same job (``continued``); else, or if
+        that ran out of time, the 2x training runs here from the start."""
         final = result["fitness"]
         result.update(fitness_final=final, fitness_2x=None)
-        if result.get("stage") != "full" or not self._enters(result):
+        second = result.pop("continued", None)
+        if second is not None and second["ok"]:
+            result["timings"]["longer_s"] = second["timings"]["run_s"]
+            second = annotate({**second, "curves": result["curves"] + second["curves"]})
+        elif second is not None:
+            result["notes"] = result.get("notes", []) + [
+                f"the 2x training in the same job stopped ({second['error']}); "
+                "it trains again from the start"]
+            second = None
+        if second is None and (result.get("stage") != "full" or not self._enters(result)):
             return
-        twice = self.task.budget._replace(**self.s.budget).longer(2)._asdict()
-        self.emit("stage", id=record["id"], stage="robust 2x")
-        second = annotate(self._train(record, worker, twice))
+        if second is None:
+            twice = self.task.budget._replace(**self.s.budget).longer(2)._asdict()
+            self.emit("stage", id=record["id"], stage="robust 2x")
+            second = annotate(self._train(record, worker, twice))
         if not second.get("ok"):
             result["notes"] = result.get("notes", []) + [
                 f"the 2x-budget run failed at {second.get('stage')}: {second.get('error')}"]

@@ -73,13 +73,16 @@ def test_only_full_budget_records_are_checked_and_the_prompt_says_so():
 
 
 class Recording:
-    """A worker that passes jobs to a real one and keeps each job's budget."""
+    """A worker that passes jobs to a real one and keeps each job's budget; with
+    ``no_time``, a job may not go on past its budget (as if its time limit were spent)."""
 
     def __init__(self, worker):
-        self.worker, self.budgets = worker, []
+        self.worker, self.budgets, self.no_time = worker, [], False
 
     def run(self, fn, kwargs, **kw):
         self.budgets.append(dict(kwargs["budget"]))
+        if self.no_time and kwargs.get("longer"):
+            kwargs = {**kwargs, "longer": {**kwargs["longer"], "seconds": 0.0}}
         return self.worker.run(fn, kwargs, **kw)
 
     def close(self):
@@ -120,6 +123,33 @@ def test_robust_fitness_trains_twice_only_for_an_archive_entrant(tmp_path, easy)
     stored = RunStore(tmp_path / "run").load()
     assert [r["fitness_2x"] is None for r in stored] == [False, True]
     assert all("hacking" in r for r in stored)  # both are full-budget records
+
+
+def test_robust_fitness_goes_on_in_the_same_job_where_the_learning_rate_is_constant(
+        tmp_path, easy):
+    """No second compile and no second 1x training: the 2x result is the one a training
+    from the start gives, to the bit; out of time, the job keeps its 1x and the 2x runs
+    on its own."""
+    settings = Settings(task="gridworld-easy", iterations=1, budget=TINY, seconds=300,
+                        fitness="robust", ppo={"anneal_lr": False})
+    evo = Evolution(settings, RunStore(tmp_path / "run"), mutator=_same_as_default(easy))
+    evo.worker = Recording(evo.worker)
+    try:
+        evo.restore()
+        went_on = evo.step(0)
+        assert [b["full_steps"] for b in evo.worker.budgets] == [1024]  # one job
+        assert went_on["steps_2x"] == 2048 and went_on["timings"]["longer_s"] > 0
+        assert went_on["steps_per_seed"] == 1024 and len(went_on["curves"]) == 4  # 1x as kept
+        evo.archive.cells.clear()  # so the same interface enters again
+        evo.worker.no_time = True
+        again = evo.step(1)
+        assert [b["full_steps"] for b in evo.worker.budgets] == [1024, 1024, 2048]
+        assert any("stopped after 4 of 8 chunks" in n for n in again["notes"])
+    finally:
+        evo.worker.close()
+    for key in ("fitness_final", "fitness_2x", "per_seed_2x", "hacking_2x", "fitness"):
+        assert went_on[key] == again[key], key
+    assert went_on["fitness"] == min(went_on["fitness_final"], went_on["fitness_2x"])
 
 
 def test_eval_longer_retrains_on_fresh_seeds(tmp_path, easy):
