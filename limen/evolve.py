@@ -264,7 +264,7 @@ class Evolution:
             return
         result.update(fitness_2x=second["fitness"], per_seed_2x=second["per_seed"],
                       steps_2x=second["steps_per_seed"], hacking_2x=second.get("hacking"),
-                      fitness=min(final, second["fitness"]))
+                      curves_2x=second["curves"], fitness=min(final, second["fitness"]))
 
     def _finish(self, record: dict, result: dict) -> dict:
         record.update(result)

@@ -114,6 +114,10 @@ def best_section(run: dict) -> str:
            f"Note: {_e(best.get('note', ''))}</p>"]
     if best.get("curves"):
         out.append(_img(figures.learning_curves(best), f"{run['name']} learning curves"))
+    if best.get("curves_2x"):  # --fitness robust: the same seeds trained twice as long
+        out.append("<h4>The same seeds trained at 2x the budget</h4>")
+        out.append(_img(figures.learning_curves({"curves": best["curves_2x"]}),
+                        f"{run['name']} learning curves at 2x the budget"))
     out.append("<h4>φ and R</h4><pre>" + _e(source(best)) + "</pre>")
     if parent is not None:
         out.append(f"<h4>Diff against its parent {_e(parent['id'])} "

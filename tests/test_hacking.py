@@ -147,8 +147,10 @@ def test_robust_fitness_goes_on_in_the_same_job_where_the_learning_rate_is_const
         assert any("stopped after 4 of 8 chunks" in n for n in again["notes"])
     finally:
         evo.worker.close()
-    for key in ("fitness_final", "fitness_2x", "per_seed_2x", "hacking_2x", "fitness"):
+    for key in ("fitness_final", "fitness_2x", "per_seed_2x", "hacking_2x", "curves_2x",
+                "fitness"):
         assert went_on[key] == again[key], key
+    assert went_on["curves_2x"][:4] == went_on["curves"] and len(went_on["curves_2x"]) == 8
     assert went_on["fitness"] == min(went_on["fitness_final"], went_on["fitness_2x"])
 
 

@@ -61,6 +61,7 @@ def test_report_flags_a_collapse_diffs_the_best_and_escapes_code(tmp_path):
                   "per_seed": [0.0, 0.0], "curves": COLLAPSE, "reward": "R = 0\n"})
     store.append({**base, "id": "c0001", "iteration": 1, "parent": "c0000", "fitness": 0.95,
                   "per_seed": [0.95, 0.95], "curves": STEADY, "reward_nodes": 50,
+                  "fitness_final": 0.95, "fitness_2x": 0.95, "curves_2x": STEADY + STEADY,
                   "reward": "R = '</pre><script>alert(1)</script>'\n",
                   "meta": {"llm": {"cost_usd": 0.01}}})
     store.append({"id": "c0002", "iteration": 2, "parent": "c0001", "ok": False,
@@ -73,6 +74,8 @@ def test_report_flags_a_collapse_diffs_the_best_and_escapes_code(tmp_path):
     assert '<span class="add">+R = &#x27;&lt;/pre&gt;&lt;script&gt;' in page
     assert "<script>alert" not in page  # generated code never becomes markup
     assert '<b class="best" data-run="run">0.950</b>' in page
+    assert "final 0.950, at 2x the budget 0.950" in page
+    assert page.count('alt="run learning curves') == 2  # 1x, and the robust 2x
     assert "$0.0100" in page
     shown = subprocess.run([sys.executable, "-m", "limen.cli", "show", str(tmp_path / "run")],
                            capture_output=True, text=True, timeout=120)
