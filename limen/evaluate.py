@@ -197,7 +197,8 @@ def continue_training(advance, runner, steps_per_chunk: int, done: int, more: in
     (``ok``, ``fitness``, ``per_seed``, ``steps_per_seed``, ``curves`` of the new chunks).
     It stops rather than start a chunk it has no time left for (the estimate: the slowest
     chunk so far, or ``chunk_s``): the caller keeps the training it has and can run the
-    longer one on its own, so the job's time limit never costs the first result."""
+    longer one on its own. A chunk far slower than the estimate can still pass the job's
+    limit: the sandbox then stops the job, and the candidate is a timeout."""
     t0, curves, slowest = time.perf_counter(), [], chunk_s
     try:
         for chunk in range(done, done + more):
