@@ -24,8 +24,7 @@ os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
 
 
 def main() -> None:
-    from limen.archive import Archive
-    from limen.evolve import Evolution, Settings
+    from limen.evolve import ROBUST_FACTOR, Evolution, Settings
     from limen.store import RunStore
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -46,9 +45,8 @@ def main() -> None:
     evo = Evolution(settings, RunStore(Path(tempfile.mkdtemp()) / "run"))
     t = evo.task
     record = {"id": "default", "observation": t.default_observation, "reward": t.default_reward}
-    twice = t.budget._replace(**budget).longer(2)._asdict()
-    on = {"factor": 2, "obs_edges": list(Archive().obs_edges), "bars": [None] * 6,
-          "seconds": a.seconds}
+    twice = t.budget._replace(**budget).longer(ROBUST_FACTOR)._asdict()
+    on = evo._longer()  # the archive is empty: the default enters, so the job goes on
 
     def timed(**kw):
         t0 = time.perf_counter()

@@ -52,6 +52,11 @@ class Archive:
             return "improved"
         return "kept"
 
+    def improves(self, elite: dict) -> bool:
+        """Would ``add`` fill or improve a cell with it (not keep the old elite)?"""
+        old = self.cells.get(self.cell(elite["obs_dim"], elite["reward_nodes"]))
+        return old is None or elite["fitness"] > old["fitness"]
+
     def elites(self) -> list[dict]:
         return list(self.cells.values())
 

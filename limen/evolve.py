@@ -8,7 +8,6 @@ the killed one stopped and never evaluates a finished candidate again.
 
 from __future__ import annotations
 
-import bisect
 import datetime as dt
 import os
 import random
@@ -55,11 +54,13 @@ class Settings:
     fitness: str = "final"  # final (the paper's) | robust (min of final and 2x-budget success)
 
 
+ROBUST_FACTOR = 2  # --fitness robust trains an archive entrant this many times as long
+
+
 def evaluate_job(task: str, observation: str, reward: str, budget: dict, ppo: dict, seed: int,
                  progress=None, policy_dir: str | None = None, longer: dict | None = None) -> dict:
     """What the sandboxed worker runs for one candidate. ``longer`` (--fitness robust):
-    ``factor``, the archive's ``obs_edges`` and, per observation bin, the ``bars`` (a
-    cell's fitness, None if empty) of the candidate's reward bin, and ``seconds``."""
+    ``factor``, the archive as plain data (``Evolution._longer``) and ``seconds``."""
     from limen.evaluate import evaluate_interface
     from limen.ppo import config_for
 
@@ -71,7 +72,8 @@ def evaluate_job(task: str, observation: str, reward: str, budget: dict, ppo: di
                               go_on=longer and _go_on(b, cfg, **longer))
 
 
-def _go_on(budget, cfg, factor: float, obs_edges: list, bars: list, seconds: float):
+def _go_on(budget, cfg, factor: float, obs_edges: list, reward_edges: list, cells: list,
+           seconds: float):
     """``evaluate_interface``'s ``go_on`` for a candidate that would enter the archive,
     where the learning rate is constant: the 2x training goes on from the 1x one, in the
     same job, with no second compile and no second 1x. None where it anneals."""
@@ -80,11 +82,9 @@ def _go_on(budget, cfg, factor: float, obs_edges: list, bars: list, seconds: flo
     c = prefix_checkpoint(budget, budget.longer(factor), cfg)
     if c is None:
         return None
-
-    def enters(out):
-        bar = bars[bisect.bisect_right(obs_edges, out["obs_dim"])]
-        return bar is None or out["fitness"] > bar
-    return plan(budget.longer(factor), cfg.rollouts_per_update)[0] - c, enters, seconds
+    archive = Archive(obs_edges, reward_edges)
+    archive.cells = {(i, j): {"fitness": f} for i, j, f in cells}
+    return plan(budget.longer(factor), cfg.rollouts_per_update)[0] - c, archive.improves, seconds
 
 
 def _now() -> str:
@@ -200,7 +200,7 @@ class Evolution:
         result = self._train(record, worker, self.s.budget,
                              str(self.store.root / "policies" / record["id"])
                              if self.s.save_policies else None,
-                             self._longer(record) if self.s.fitness == "robust" else None)
+                             self._longer() if self.s.fitness == "robust" else None)
         if self.s.fitness == "robust" and result.get("ok"):
             self._robust(record, result, worker)
         return result
@@ -220,18 +220,13 @@ class Evolution:
             result["timings"]["warmup_s"] = out.warmup_s  # a fresh worker's, not the candidate's
         return result
 
-    def _enters(self, result: dict) -> bool:
-        """Would this result fill or improve its archive cell at its (final) fitness?"""
-        old = self.archive.cells.get(self.archive.cell(result["obs_dim"], result["reward_nodes"]))
-        return old is None or result["fitness"] > old["fitness"]
-
-    def _longer(self, record: dict) -> dict:
+    def _longer(self) -> dict:
         """What the worker needs to decide alone whether a candidate would enter the
-        archive, and so go on to 2x (``evaluate_job``): its reward bin's cells."""
-        row = self.archive.cell(0, reward_node_count(record["reward"]))[1]
-        bars = [(self.archive.cells.get((i, row)) or {}).get("fitness")
-                for i in range(self.archive.shape[0])]
-        return {"factor": 2, "obs_edges": list(self.archive.obs_edges), "bars": bars,
+        archive, and so go on to 2x (``evaluate_job``): the archive's bins and fitnesses."""
+        a = self.archive
+        return {"factor": ROBUST_FACTOR, "obs_edges": list(a.obs_edges),
+                "reward_edges": list(a.reward_edges),
+                "cells": [[i, j, e["fitness"]] for (i, j), e in a.cells.items()],
                 "seconds": 0.95 * self.s.seconds}
 
     def _robust(self, record: dict, result: dict, worker: Worker) -> None:
@@ -242,21 +237,21 @@ class Evolution:
         that ran out of time, the 2x training runs here from the start."""
         final = result["fitness"]
         result.update(fitness_final=final, fitness_2x=None)
-        second = result.pop("continued", None)
-        if second is not None and second["ok"]:
-            result["timings"]["longer_s"] = second["timings"]["run_s"]
-            second = annotate({**second, "curves": result["curves"] + second["curves"]})
-        elif second is not None:
+        went_on = result.pop("continued", None)
+        if went_on is not None and not went_on["ok"]:
             result["notes"] = result.get("notes", []) + [
-                f"the 2x training in the same job stopped ({second['error']}); "
+                f"the 2x training in the same job stopped ({went_on['error']}); "
                 "it trains again from the start"]
-            second = None
-        if second is None and (result.get("stage") != "full" or not self._enters(result)):
-            return
-        if second is None:
-            twice = self.task.budget._replace(**self.s.budget).longer(2)._asdict()
+            went_on = None
+        if went_on is not None:
+            result["timings"]["longer_s"] = went_on["timings"]["run_s"]
+            second = annotate({**went_on, "curves": result["curves"] + went_on["curves"]})
+        elif result.get("stage") == "full" and self.archive.improves(result):
+            twice = self.task.budget._replace(**self.s.budget).longer(ROBUST_FACTOR)._asdict()
             self.emit("stage", id=record["id"], stage="robust 2x")
             second = annotate(self._train(record, worker, twice))
+        else:
+            return
         if not second.get("ok"):
             result["notes"] = result.get("notes", []) + [
                 f"the 2x-budget run failed at {second.get('stage')}: {second.get('error')}"]

@@ -28,11 +28,11 @@ def test_bins_do_not_drift_with_what_was_added():
 
 def test_add_new_improved_kept():
     a = Archive()
-    assert a.add(elite(0, 0.2, 98, 85)) == "new"
-    assert a.add(elite(1, 0.1, 100, 90)) == "kept"
-    assert a.add(elite(2, 0.2, 100, 90)) == "kept"  # ties keep the incumbent
-    assert a.add(elite(3, 0.5, 120, 100)) == "improved"
-    assert a.add(elite(4, 0.0, 10, 10)) == "new"
+    for e, said in [(elite(0, 0.2, 98, 85), "new"), (elite(1, 0.1, 100, 90), "kept"),
+                    (elite(2, 0.2, 100, 90), "kept"),  # ties keep the incumbent
+                    (elite(3, 0.5, 120, 100), "improved"), (elite(4, 0.0, 10, 10), "new")]:
+        assert a.improves(e) == (said != "kept")  # asked before, as --fitness robust does
+        assert a.add(e) == said
     assert {e["id"] for e in a.elites()} == {"c0003", "c0004"}
     s = a.stats()
     assert s["elites"] == 2 and s["best"] == 0.5 and abs(s["qd_score"] - 0.5) < 1e-9
