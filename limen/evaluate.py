@@ -89,7 +89,8 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
     ``go_on=(chunks, wants, seconds)``: where the full budget passed and ``wants(out)``,
     the same runners train ``chunks`` chunks more (for a constant learning rate, that is
     a longer training on the same seeds) while the whole job stays within ``seconds``;
-    ``out["continued"]`` tells it (:func:`continue_training`).
+    ``out["continued"]`` tells it (:func:`continue_training`). Before going on it tells
+    ``progress(stage="trained", result=out)``: a job stopped while it goes on keeps its 1x.
     """
     budget = budget or task.budget
     cfg = cfg or config_for(task)
@@ -162,17 +163,19 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
                             "(the NumPy runner and the ROS nodes run MLP policies)")
     elif policy_dir is not None and out["ok"]:
         out["policy"] = str(save_best_policy(policy_dir, task, interface, checked, runner, out, cfg))
-    if go_on is not None and out["ok"] and out["stage"] == "full" and go_on[1](out):
-        out["continued"] = continue_training(advance, runner, trainer.steps_per_chunk,
-                                             len(out["curves"]), go_on[0], say,
-                                             t0 + go_on[2] - time.perf_counter(),
-                                             out["timings"]["run_s"] / len(out["curves"]))
-    out["timings"]["total_s"] = time.perf_counter() - t0
     last = out["curves"][-1] if out["curves"] else {}
     if last and max(last.get("nonfinite_obs", [0])) > 0:
         out["notes"].append("get_observation gave NaN/inf during training (replaced by 0)")
     if last and max(last.get("nonfinite_reward", [0])) > 0:
         out["notes"].append("compute_reward gave NaN/inf during training (replaced by 0)")
+    out["timings"]["total_s"] = time.perf_counter() - t0
+    if go_on is not None and out["ok"] and out["stage"] == "full" and go_on[1](out):
+        say(stage="trained", result=out)  # the caller keeps it should the job be stopped now
+        out["continued"] = continue_training(advance, runner, trainer.steps_per_chunk,
+                                             len(out["curves"]), go_on[0], say,
+                                             t0 + go_on[2] - time.perf_counter(),
+                                             out["timings"]["run_s"] / len(out["curves"]))
+        out["timings"]["total_s"] = time.perf_counter() - t0
     return out
 
 
@@ -198,7 +201,8 @@ def continue_training(advance, runner, steps_per_chunk: int, done: int, more: in
     It stops rather than start a chunk it has no time left for (the estimate: the slowest
     chunk so far, or ``chunk_s``): the caller keeps the training it has and can run the
     longer one on its own. A chunk far slower than the estimate can still pass the job's
-    limit: the sandbox then stops the job, and the candidate is a timeout."""
+    limit: the sandbox then stops the job, and the caller falls back on the training it
+    was told before going on (``progress(stage="trained")``)."""
     t0, curves, slowest = time.perf_counter(), [], chunk_s
     try:
         for chunk in range(done, done + more):

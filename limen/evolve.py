@@ -207,12 +207,22 @@ class Evolution:
 
     def _train(self, record: dict, worker: Worker, budget: dict, policy_dir=None,
                longer: dict | None = None) -> dict:
+        trained = {}  # the 1x result, told before the job goes on to 2x
+
+        def heard(**m):
+            if m.get("stage") == "trained":
+                trained.update(m["result"])
+            else:
+                self.emit("stage", id=record["id"], **m)
+
         out = worker.run(
             "limen.evolve:evaluate_job",
             {"task": self.s.task, "observation": record["observation"],
              "reward": record["reward"], "budget": budget, "ppo": self.s.ppo,
              "seed": self.s.seed, "policy_dir": policy_dir, "longer": longer},
-            on_progress=lambda **m: self.emit("stage", id=record["id"], **m))
+            on_progress=heard)
+        if not out.ok and trained:  # stopped while going on: the 1x stands, 2x runs alone
+            return {**trained, "continued": {"ok": False, "error": out.error}}
         result = out.value if out.ok else {
             "ok": False, "stage": "sandbox", "error": out.error, "trace": out.trace,
             "failure": out.kind, "timings": {"total_s": out.seconds}}
@@ -234,7 +244,7 @@ class Evolution:
         seeds trained at 2x the budget; that second run only for a full-budget candidate
         that would enter the archive (the others could not matter). With a constant
         learning rate the worker went on to 2x in the same job (``continued``); else, or if
-        that ran out of time, the 2x training runs here from the start."""
+        that stopped (out of time, or the job was stopped), the 2x trains here from the start."""
         final = result["fitness"]
         result.update(fitness_final=final, fitness_2x=None)
         went_on = result.pop("continued", None)

@@ -1,6 +1,8 @@
 """The hacking check on synthetic curves; robust fitness and eval --longer at a tiny budget."""
 
 import json
+import os
+import signal
 import subprocess
 import sys
 
@@ -74,16 +76,23 @@ def test_only_full_budget_records_are_checked_and_the_prompt_says_so():
 
 class Recording:
     """A worker that passes jobs to a real one and keeps each job's budget; with
-    ``no_time``, a job may not go on past its budget (as if its time limit were spent)."""
+    ``no_time``, a job may not go on past its budget (as if its time limit were spent);
+    with ``kill``, the worker process is killed as it starts to go on (as the sandbox
+    stops a job whose chunk ran far past its estimate)."""
 
     def __init__(self, worker):
-        self.worker, self.budgets, self.no_time = worker, [], False
+        self.worker, self.budgets, self.no_time, self.kill = worker, [], False, False
 
-    def run(self, fn, kwargs, **kw):
+    def run(self, fn, kwargs, on_progress=None, **kw):
         self.budgets.append(dict(kwargs["budget"]))
         if self.no_time and kwargs.get("longer"):
             kwargs = {**kwargs, "longer": {**kwargs["longer"], "seconds": 0.0}}
-        return self.worker.run(fn, kwargs, **kw)
+
+        def heard(**m):
+            if self.kill and m.get("stage") == "longer":
+                os.kill(self.worker._proc.pid, signal.SIGKILL)
+            on_progress(**m)
+        return self.worker.run(fn, kwargs, on_progress=heard, **kw)
 
     def close(self):
         self.worker.close()
@@ -128,8 +137,8 @@ def test_robust_fitness_trains_twice_only_for_an_archive_entrant(tmp_path, easy)
 def test_robust_fitness_goes_on_in_the_same_job_where_the_learning_rate_is_constant(
         tmp_path, easy):
     """No second compile and no second 1x training: the 2x result is the one a training
-    from the start gives, to the bit; out of time, the job keeps its 1x and the 2x runs
-    on its own."""
+    from the start gives, to the bit; out of time, or stopped while it goes on, the job
+    keeps its 1x and the 2x runs on its own."""
     settings = Settings(task="gridworld-easy", iterations=1, budget=TINY, seconds=300,
                         fitness="robust", ppo={"anneal_lr": False})
     evo = Evolution(settings, RunStore(tmp_path / "run"), mutator=_same_as_default(easy))
@@ -145,11 +154,18 @@ def test_robust_fitness_goes_on_in_the_same_job_where_the_learning_rate_is_const
         again = evo.step(1)
         assert [b["full_steps"] for b in evo.worker.budgets] == [1024, 1024, 2048]
         assert any("stopped after 4 of 8 chunks" in n for n in again["notes"])
+        evo.archive.cells.clear()
+        evo.worker.no_time, evo.worker.kill = False, True
+        killed = evo.step(2)  # the job is lost as it goes on; its 1x was told before
+        assert evo.worker.budgets[3:] == [evo.worker.budgets[0], evo.worker.budgets[2]]
+        assert any("2x training in the same job stopped (the worker process killed by signal 9"
+                   in n for n in killed["notes"])
     finally:
         evo.worker.close()
     for key in ("fitness_final", "fitness_2x", "per_seed_2x", "hacking_2x", "curves_2x",
                 "fitness"):
-        assert went_on[key] == again[key], key
+        assert went_on[key] == again[key] == killed[key], key
+    assert killed["curves"] == went_on["curves"] and killed["steps_per_seed"] == 1024
     assert went_on["curves_2x"][:4] == went_on["curves"] and len(went_on["curves_2x"]) == 8
     assert went_on["fitness"] == min(went_on["fitness_final"], went_on["fitness_2x"])
 
