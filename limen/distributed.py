@@ -31,6 +31,8 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
+from limen.hacking import annotate
+
 
 @dataclass
 class Job:
@@ -211,16 +213,19 @@ class DistributedEvolution:
     identical; up to ``parallel`` candidates are out at once (each proposed from the
     archive as it stands then: asynchronous MAP-Elites). When all are done, one rollout
     job of the best candidate is offered, if ``rollout`` is set.
+    With --fitness robust the sim goes on to 2x in the same job where the learning rate is
+    constant; else an entrant's 2x training is a second job, ``<id>-2x``, and the record
+    is finished when it returns (a driver killed meanwhile evaluates the candidate again).
     """
 
     def __init__(self, evo, dispatcher: Dispatcher, parallel: int = 2, rollout: bool = True):
-        if evo.s.fitness != "final":  # its second, longer training runs only in local loops
-            raise ValueError("the distributed driver supports only fitness 'final'")
         self.evo = evo
         self.dispatcher = dispatcher
         self.parallel = max(1, parallel)
         self.rollout = rollout
         self.pending: dict[str, dict] = {}  # job id -> record being evaluated remotely
+        self.first: dict[str, dict] = {}  # 2x job id -> its candidate's 1x result (robust)
+        self.queued: list[dict] = []  # offers made outside pump, sent by the next pump
         self.started: dict[str, float] = {}
         self.todo: list[int] = []
         self.rollout_result: dict | None = None
@@ -235,11 +240,12 @@ class DistributedEvolution:
                 "observation": record["observation"], "reward": record["reward"],
                 "budget": s.budget, "ppo": s.ppo, "seed": s.seed,
                 "seconds": s.seconds, "memory_mb": s.memory_mb,
-                "run_dir": str(self.evo.store.root.resolve())}
+                "run_dir": str(self.evo.store.root.resolve()),
+                "longer": self.evo._longer() if s.fitness == "robust" else None}
 
     def pump(self) -> list[dict]:
         """Propose while there is room; returns the messages to publish now."""
-        out = []
+        out, self.queued = self.queued, []
         while self.todo and len(self.pending) < self.parallel:
             if self.evo.should_stop():  # cost limit, failed mutations: propose no more
                 self.evo.emit("stop", reason=self.evo.stopped, cost=self.evo.cost())
@@ -283,8 +289,23 @@ class DistributedEvolution:
         record = self.pending.pop(job)
         # A sim reports how the candidate did, never what the candidate was.
         result = {k: v for k, v in msg["result"].items() if k not in record}
-        result["seconds"] = time.time() - self.started.pop(job)
-        result["evaluated_by"] = msg["node"]
+        started = self.started.pop(job)
+        if job in self.first:  # the 2x training of a --fitness robust entrant
+            first = self.first.pop(job)
+            self.evo._robust_end(first, annotate(result))
+            first.update(seconds=time.time() - started, evaluated_2x_by=msg["node"])
+            self.evo._finish(record, first)
+            return True
+        result.update(seconds=time.time() - started, evaluated_by=msg["node"])
+        if self.evo.s.fitness == "robust" and result.get("ok"):
+            twice = self.evo._robust_start(result)
+            if twice is not None:
+                second = f"{job}-2x"
+                self.pending[second], self.started[second] = record, started
+                self.first[second] = result
+                self.queued.append(self.dispatcher.offer(
+                    second, {**self._payload(record), "budget": twice, "longer": None}))
+                return True
         self.evo._finish(record, result)
         return True
 

@@ -87,6 +87,30 @@ def _go_on(budget, cfg, factor: float, obs_edges: list, reward_edges: list, cell
     return plan(budget.longer(factor), cfg.rollouts_per_update)[0] - c, archive.improves, seconds
 
 
+def run_job(worker: Worker, kwargs: dict, limits: Limits | None = None,
+            on_progress=None) -> dict:
+    """``evaluate_job`` in the sandboxed ``worker``: its result, or a sandbox failure
+    record. A job stopped while it went on to 2x keeps the 1x it told before
+    (``progress(stage="trained")``), with a failed ``continued``."""
+    trained = {}
+
+    def heard(**m):
+        if m.get("stage") == "trained":
+            trained.update(m["result"])
+        elif on_progress is not None:
+            on_progress(**m)
+
+    out = worker.run("limen.evolve:evaluate_job", kwargs, on_progress=heard, limits=limits)
+    if not out.ok and trained:
+        return {**trained, "continued": {"ok": False, "error": out.error}}
+    result = out.value if out.ok else {
+        "ok": False, "stage": "sandbox", "error": out.error, "trace": out.trace,
+        "failure": out.kind, "timings": {"total_s": out.seconds}}
+    if out.warmup_s is not None and isinstance(result.get("timings"), dict):
+        result["timings"]["warmup_s"] = out.warmup_s  # a fresh worker's, not the candidate's
+    return result
+
+
 def _now() -> str:
     return dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")
 
@@ -207,28 +231,11 @@ class Evolution:
 
     def _train(self, record: dict, worker: Worker, budget: dict, policy_dir=None,
                longer: dict | None = None) -> dict:
-        trained = {}  # the 1x result, told before the job goes on to 2x
-
-        def heard(**m):
-            if m.get("stage") == "trained":
-                trained.update(m["result"])
-            else:
-                self.emit("stage", id=record["id"], **m)
-
-        out = worker.run(
-            "limen.evolve:evaluate_job",
-            {"task": self.s.task, "observation": record["observation"],
-             "reward": record["reward"], "budget": budget, "ppo": self.s.ppo,
-             "seed": self.s.seed, "policy_dir": policy_dir, "longer": longer},
-            on_progress=heard)
-        if not out.ok and trained:  # stopped while going on: the 1x stands, 2x runs alone
-            return {**trained, "continued": {"ok": False, "error": out.error}}
-        result = out.value if out.ok else {
-            "ok": False, "stage": "sandbox", "error": out.error, "trace": out.trace,
-            "failure": out.kind, "timings": {"total_s": out.seconds}}
-        if out.warmup_s is not None and isinstance(result.get("timings"), dict):
-            result["timings"]["warmup_s"] = out.warmup_s  # a fresh worker's, not the candidate's
-        return result
+        return run_job(worker, {
+            "task": self.s.task, "observation": record["observation"],
+            "reward": record["reward"], "budget": budget, "ppo": self.s.ppo,
+            "seed": self.s.seed, "policy_dir": policy_dir, "longer": longer},
+            on_progress=lambda **m: self.emit("stage", id=record["id"], **m))
 
     def _longer(self) -> dict:
         """What the worker needs to decide alone whether a candidate would enter the
@@ -242,11 +249,17 @@ class Evolution:
     def _robust(self, record: dict, result: dict, worker: Worker) -> None:
         """--fitness robust: the lower of the final success and the success of the same
         seeds trained at 2x the budget; that second run only for a full-budget candidate
-        that would enter the archive (the others could not matter). With a constant
-        learning rate the worker went on to 2x in the same job (``continued``); else, or if
-        that stopped (out of time, or the job was stopped), the 2x trains here from the start."""
-        final = result["fitness"]
-        result.update(fitness_final=final, fitness_2x=None)
+        that would enter the archive (the others could not matter)."""
+        twice = self._robust_start(result)
+        if twice is not None:
+            self.emit("stage", id=record["id"], stage="robust 2x")
+            self._robust_end(result, annotate(self._train(record, worker, twice)))
+
+    def _robust_start(self, result: dict) -> dict | None:
+        """Where the learning rate is constant the worker went on to 2x in the same job
+        (``continued``): finish with it. Else, or if that stopped (out of time, or the job
+        was stopped), the budget of a 2x training from the start, for an entrant."""
+        result.update(fitness_final=result["fitness"], fitness_2x=None)
         went_on = result.pop("continued", None)
         if went_on is not None and not went_on["ok"]:
             result["notes"] = result.get("notes", []) + [
@@ -255,13 +268,13 @@ class Evolution:
             went_on = None
         if went_on is not None:
             result["timings"]["longer_s"] = went_on["timings"]["run_s"]
-            second = annotate({**went_on, "curves": result["curves"] + went_on["curves"]})
+            self._robust_end(result, annotate({**went_on,
+                                               "curves": result["curves"] + went_on["curves"]}))
         elif result.get("stage") == "full" and self.archive.improves(result):
-            twice = self.task.budget._replace(**self.s.budget).longer(ROBUST_FACTOR)._asdict()
-            self.emit("stage", id=record["id"], stage="robust 2x")
-            second = annotate(self._train(record, worker, twice))
-        else:
-            return
+            return self.task.budget._replace(**self.s.budget).longer(ROBUST_FACTOR)._asdict()
+        return None
+
+    def _robust_end(self, result: dict, second: dict) -> None:
         if not second.get("ok"):
             result["notes"] = result.get("notes", []) + [
                 f"the 2x-budget run failed at {second.get('stage')}: {second.get('error')}"]
@@ -269,7 +282,8 @@ class Evolution:
             return
         result.update(fitness_2x=second["fitness"], per_seed_2x=second["per_seed"],
                       steps_2x=second["steps_per_seed"], hacking_2x=second.get("hacking"),
-                      curves_2x=second["curves"], fitness=min(final, second["fitness"]))
+                      curves_2x=second["curves"],
+                      fitness=min(result["fitness_final"], second["fitness"]))
 
     def _finish(self, record: dict, result: dict) -> dict:
         record.update(result)

@@ -17,13 +17,12 @@ def _limits(payload: dict) -> Limits:
 
 
 def evaluate(payload: dict, worker: Worker) -> dict:
-    """``limen.evolve:evaluate_job`` in the sandbox, exactly as ``Evolution`` runs it."""
-    out = worker.run("limen.evolve:evaluate_job", {k: payload[k] for k in EVALUATE_KEYS},
-                     limits=_limits(payload))
-    if out.ok:
-        return out.value
-    return {"ok": False, "stage": "sandbox", "error": out.error, "trace": out.trace,
-            "failure": out.kind, "timings": {"total_s": out.seconds}}
+    """``limen.evolve:evaluate_job`` in the sandbox, exactly as ``Evolution`` runs it
+    (with ``longer``, --fitness robust's archive, where the driver sent one)."""
+    from limen.evolve import run_job
+
+    kwargs = {k: payload[k] for k in EVALUATE_KEYS}
+    return run_job(worker, {**kwargs, "longer": payload.get("longer")}, _limits(payload))
 
 
 def rollout_job(task: str, observation: str, reward: str, budget: dict, ppo: dict, seed: int,

@@ -201,3 +201,65 @@ def test_frame_assembler_drops_bad_input_and_keeps_going():
     assert f.counts == {"frames": 1, "bad_length": 1, "nonfinite": 1, "stale": 1,
                         "superseded": 0, "unknown": 1, "late": 0, "incomplete": 0,
                         "clock_reset": 0}
+
+
+def test_robust_fitness_over_the_protocol_goes_on_in_the_job_or_offers_a_2x_job(tmp_path, easy):
+    """--fitness robust through the driver: with a constant learning rate the sim goes on
+    to 2x in the same job; out of time there, the driver offers ``<id>-2x`` and finishes
+    the record when it returns. Both give the 2x a local run gives, to the bit."""
+    from conftest import TINY
+
+    from limen import sim_jobs
+    from limen.distributed import DistributedEvolution
+    from limen.evolve import Evolution, Settings
+    from limen.mutators import Proposal
+    from limen.program import Interface
+    from limen.sandbox import Worker
+    from limen.store import RunStore
+
+    class Again:
+        name = "again"
+
+        def propose(self, ctx):
+            return Proposal(Interface(easy.default_observation, easy.default_reward), "again", {})
+
+    settings = Settings(task="gridworld-easy", iterations=1, budget=TINY, seconds=300,
+                        fitness="robust", ppo={"anneal_lr": False})
+    evo = Evolution(settings, RunStore(tmp_path / "run"), mutator=Again())
+    driver = DistributedEvolution(evo, Dispatcher(clock=Clock()), parallel=1, rollout=False)
+    driver.start()
+    sim, worker, offered = Claimant("sim-a"), Worker(), []
+
+    def serve(no_time=False):
+        """One job, as sim_node runs it; returns its offer."""
+        (offer,) = [m for m in driver.pump() if m["type"] == "offer"]
+        offered.append(offer)
+        ((_, job),) = route(driver.dispatcher, [sim], [offer])
+        payload = offer["payload"]
+        if no_time:
+            payload = {**payload, "longer": {**payload["longer"], "seconds": 0.0}}
+        result = sim_jobs.evaluate(payload, worker)
+        assert driver.on_result({"type": "result", "job": job, "node": "sim-a",
+                                 "result": result})
+        sim.finish(job)
+
+    try:
+        serve()
+        (went_on,) = evo.records
+        evo.archive.cells.clear()  # so the same interface enters again
+        serve(no_time=True)
+        assert len(evo.records) == 1 and driver.status()["pending"] == ["c0001-2x"]
+        serve()
+    finally:
+        worker.close()
+    assert [m["job"] for m in offered] == ["c0000", "c0001", "c0001-2x"]
+    assert offered[2]["payload"]["budget"]["full_steps"] == 2 * TINY["full_steps"]
+    assert offered[2]["payload"]["longer"] is None
+    again = evo.records[1]
+    assert again["evaluated_by"] == again["evaluated_2x_by"] == "sim-a"
+    assert any("stopped after 4 of 8 chunks" in n for n in again["notes"])
+    assert went_on["steps_2x"] == 2048 and went_on["timings"]["longer_s"] > 0
+    for key in ("fitness_final", "fitness_2x", "per_seed_2x", "curves_2x", "fitness"):
+        assert went_on[key] == again[key], key
+    assert [r["id"] for r in RunStore(tmp_path / "run").load()] == ["c0000", "c0001"]
+    assert driver.finished

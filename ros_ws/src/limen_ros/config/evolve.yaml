@@ -18,6 +18,7 @@ limen_evolve:
     memory_mb: 8192         # resident-memory limit per candidate
     rollout: true           # when done, one sim rolls the best policy out and writes a bag
     save_policies: false
+    fitness: final          # final (the paper's) or robust (the lower of it and a 2x training)
     # Budget: -1 keeps the task's own (or the ppo preset's).
     cascade_steps: -1
     full_steps: -1
