@@ -215,7 +215,8 @@ class DistributedEvolution:
     job of the best candidate is offered, if ``rollout`` is set.
     With --fitness robust the sim goes on to 2x in the same job where the learning rate is
     constant; else an entrant's 2x training is a second job, ``<id>-2x``, and the record
-    is finished when it returns (a driver killed meanwhile evaluates the candidate again).
+    is finished when it returns (a driver stopped meanwhile offers the 2x again on resume:
+    the 1x waits in the run's ``pending/``).
     """
 
     def __init__(self, evo, dispatcher: Dispatcher, parallel: int = 2, rollout: bool = True):
@@ -245,7 +246,7 @@ class DistributedEvolution:
 
     def pump(self) -> list[dict]:
         """Propose while there is room; returns the messages to publish now."""
-        out, self.queued = self.queued, []
+        out = []
         while self.todo and len(self.pending) < self.parallel:
             if self.evo.should_stop():  # cost limit, failed mutations: propose no more
                 self.evo.emit("stop", reason=self.evo.stopped, cost=self.evo.cost())
@@ -262,6 +263,11 @@ class DistributedEvolution:
                 continue
             self.evo.emit("start", id=record["id"], iteration=iteration,
                           parent=record["parent"], note=record["note"])
+            first = self.evo.trained.pop(record["id"], None)  # its 1x, kept before a stop
+            if first is not None:
+                if not self._offer_2x(record, first, t0):
+                    self.evo._finish(record, first)
+                continue
             self.pending[record["id"]] = record
             self.started[record["id"]] = t0
             out.append(self.dispatcher.offer(record["id"], self._payload(record)))
@@ -271,6 +277,7 @@ class DistributedEvolution:
             if best is not None:
                 payload = {**self._payload(best), "kind": "rollout", "fitness": best["fitness"]}
                 out.append(self.dispatcher.offer(f"rollout-{best['id']}", payload))
+        out, self.queued = out + self.queued, []
         out.extend(self.dispatcher.tick())
         return out
 
@@ -297,16 +304,20 @@ class DistributedEvolution:
             self.evo._finish(record, first)
             return True
         result.update(seconds=time.time() - started, evaluated_by=msg["node"])
-        if self.evo.s.fitness == "robust" and result.get("ok"):
-            twice = self.evo._robust_start(result)
-            if twice is not None:
-                second = f"{job}-2x"
-                self.pending[second], self.started[second] = record, started
-                self.first[second] = result
-                self.queued.append(self.dispatcher.offer(
-                    second, {**self._payload(record), "budget": twice, "longer": None}))
-                return True
-        self.evo._finish(record, result)
+        if not (self.evo.s.fitness == "robust" and result.get("ok")
+                and self._offer_2x(record, result, started)):
+            self.evo._finish(record, result)
+        return True
+
+    def _offer_2x(self, record: dict, first: dict, started: float) -> bool:
+        """--fitness robust: offer ``<id>-2x`` where ``first`` (the 1x) needs one."""
+        twice = self.evo._robust_start(record, first)
+        if twice is None:
+            return False
+        second = f"{record['id']}-2x"
+        self.pending[second], self.started[second], self.first[second] = record, started, first
+        self.queued.append(self.dispatcher.offer(
+            second, {**self._payload(record), "budget": twice, "longer": None}))
         return True
 
     @property

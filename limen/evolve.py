@@ -161,6 +161,7 @@ class Evolution:
         self.worker = worker or self.new_worker()
         self.archive = Archive()
         self.records: list[dict] = []
+        self.trained: dict[str, dict] = {}  # 1x results taken up from pending/ on resume
 
     def new_worker(self, env: dict | None = None) -> Worker:
         """A sandboxed worker with the run's limits and the task's environment (+ ``env``)."""
@@ -187,6 +188,7 @@ class Evolution:
             self.store.create({**asdict(self.s), "created": _now()})
         self.records = self.store.load()
         for r in self.records:
+            self.store.clear_pending(r["id"])  # left by a stop between the two writes
             if _elite(r):
                 self.archive.add(r)
 
@@ -221,10 +223,10 @@ class Evolution:
         no writes; CPython's ast.parse is not thread-safe)."""
         self.emit("stage", id=record["id"], stage="queued")
         worker = worker or self.worker
-        result = self._train(record, worker, self.s.budget,
-                             str(self.store.root / "policies" / record["id"])
-                             if self.s.save_policies else None,
-                             self._longer() if self.s.fitness == "robust" else None)
+        result = self.trained.pop(record["id"], None) or self._train(
+            record, worker, self.s.budget,
+            str(self.store.root / "policies" / record["id"]) if self.s.save_policies else None,
+            self._longer() if self.s.fitness == "robust" else None)
         if self.s.fitness == "robust" and result.get("ok"):
             self._robust(record, result, worker)
         return result
@@ -250,15 +252,16 @@ class Evolution:
         """--fitness robust: the lower of the final success and the success of the same
         seeds trained at 2x the budget; that second run only for a full-budget candidate
         that would enter the archive (the others could not matter)."""
-        twice = self._robust_start(result)
+        twice = self._robust_start(record, result)
         if twice is not None:
             self.emit("stage", id=record["id"], stage="robust 2x")
             self._robust_end(result, annotate(self._train(record, worker, twice)))
 
-    def _robust_start(self, result: dict) -> dict | None:
+    def _robust_start(self, record: dict, result: dict) -> dict | None:
         """Where the learning rate is constant the worker went on to 2x in the same job
         (``continued``): finish with it. Else, or if that stopped (out of time, or the job
-        was stopped), the budget of a 2x training from the start, for an entrant."""
+        was stopped), the budget of a 2x training from the start, for an entrant; its 1x
+        is kept in pending/ meanwhile. Run again on its own result, it returns the same."""
         result.update(fitness_final=result["fitness"], fitness_2x=None)
         went_on = result.pop("continued", None)
         if went_on is not None and not went_on["ok"]:
@@ -271,6 +274,7 @@ class Evolution:
             self._robust_end(result, annotate({**went_on,
                                                "curves": result["curves"] + went_on["curves"]}))
         elif result.get("stage") == "full" and self.archive.improves(result):
+            self.store.write_pending(record["id"], {"record": record, "trained": result})
             return self.task.budget._replace(**self.s.budget).longer(ROBUST_FACTOR)._asdict()
         return None
 
@@ -295,6 +299,7 @@ class Evolution:
                 pass
         record["finished"] = _now()
         self.store.append(record)
+        self.store.clear_pending(record["id"])
         self.records.append(record)
         status = self.archive.add(record) if _elite(record) else "failed"
         best = self.best()
@@ -351,6 +356,12 @@ class Evolution:
         """The candidate of one iteration, and a failure result if mutation failed.
         ``step`` evaluates it here; a distributed driver evaluates it elsewhere."""
         cid = f"c{iteration:04d}"
+        kept = self.store.pending(cid)
+        if kept is not None:  # proposed (and maybe trained at 1x) before a stop
+            if kept.get("trained"):
+                self.trained[cid] = kept["trained"]
+            self.emit("stage", id=cid, stage="taken up from pending/")
+            return kept["record"], None
         if iteration == 0:
             return self.default_record(), None
         rng = random.Random(f"{self.s.seed}:{iteration}")
@@ -369,6 +380,7 @@ class Evolution:
         record.update(observation=proposal.interface.observation,
                       reward=proposal.interface.reward, note=proposal.note, meta=meta)
         self._fix_mode(record)
+        self.store.write_pending(cid, {"record": record})
         return record, None
 
     def should_stop(self) -> str | None:

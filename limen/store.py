@@ -5,6 +5,9 @@
     code/<id>.py        each candidate's interface, written before it is evaluated
     best_interface.py   the best interface so far, a standalone importable file
     llm/<id>.json       an LLM mutation's prompt and reply (what ``replay`` reads)
+    pending/<id>.json   a proposed candidate not finished yet, and (--fitness robust) its
+                        1x result while its 2x trains: a resumed run takes it up, neither
+                        asking the mutator again (an LLM call paid for) nor training it again
 
 A line is the unit of durability: a process killed mid-write leaves at most one
 torn last line, which :meth:`RunStore.load` drops (and truncates) on resume.
@@ -92,6 +95,21 @@ class RunStore:
         path = self.root / "llm" / f"{cid}.json"
         atomic_write(path, json.dumps(transcript, indent=1) + "\n")
         return path
+
+
+    def write_pending(self, cid: str, data: dict) -> None:
+        (self.root / "pending").mkdir(exist_ok=True)
+        atomic_write(self.root / "pending" / f"{cid}.json", json.dumps(data) + "\n")
+
+    def pending(self, cid: str) -> dict | None:
+        """What ``write_pending`` kept of ``cid``; None if nothing (or a torn write)."""
+        try:
+            return json.loads((self.root / "pending" / f"{cid}.json").read_text())
+        except (FileNotFoundError, json.JSONDecodeError):
+            return None
+
+    def clear_pending(self, cid: str) -> None:
+        (self.root / "pending" / f"{cid}.json").unlink(missing_ok=True)
 
 
 def load_run(path: str | Path) -> dict:

@@ -205,8 +205,9 @@ def test_frame_assembler_drops_bad_input_and_keeps_going():
 
 def test_robust_fitness_over_the_protocol_goes_on_in_the_job_or_offers_a_2x_job(tmp_path, easy):
     """--fitness robust through the driver: with a constant learning rate the sim goes on
-    to 2x in the same job; out of time there, the driver offers ``<id>-2x`` and finishes
-    the record when it returns. Both give the 2x a local run gives, to the bit."""
+    to 2x in the same job; out of time there, the driver offers ``<id>-2x`` (again, after
+    a restart: the 1x waits in pending/) and finishes the record when it returns. Both
+    give the 2x a local run gives, to the bit."""
     from conftest import TINY
 
     from limen import sim_jobs
@@ -225,13 +226,18 @@ def test_robust_fitness_over_the_protocol_goes_on_in_the_job_or_offers_a_2x_job(
 
     settings = Settings(task="gridworld-easy", iterations=1, budget=TINY, seconds=300,
                         fitness="robust", ppo={"anneal_lr": False})
-    evo = Evolution(settings, RunStore(tmp_path / "run"), mutator=Again())
-    driver = DistributedEvolution(evo, Dispatcher(clock=Clock()), parallel=1, rollout=False)
-    driver.start()
+
+    def driven():
+        evo = Evolution(settings, RunStore(tmp_path / "run"), mutator=Again())
+        d = DistributedEvolution(evo, Dispatcher(clock=Clock()), parallel=1, rollout=False)
+        d.start()
+        return evo, d
+
+    evo, driver = driven()
     sim, worker, offered = Claimant("sim-a"), Worker(), []
 
     def serve(no_time=False):
-        """One job, as sim_node runs it; returns its offer."""
+        """One job, as sim_node runs it."""
         (offer,) = [m for m in driver.pump() if m["type"] == "offer"]
         offered.append(offer)
         ((_, job),) = route(driver.dispatcher, [sim], [offer])
@@ -249,6 +255,8 @@ def test_robust_fitness_over_the_protocol_goes_on_in_the_job_or_offers_a_2x_job(
         evo.archive.cells.clear()  # so the same interface enters again
         serve(no_time=True)
         assert len(evo.records) == 1 and driver.status()["pending"] == ["c0001-2x"]
+        evo, driver = driven()  # the driver stopped and started again: the 1x was kept
+        evo.archive.cells.clear()
         serve()
     finally:
         worker.close()
@@ -257,6 +265,7 @@ def test_robust_fitness_over_the_protocol_goes_on_in_the_job_or_offers_a_2x_job(
     assert offered[2]["payload"]["longer"] is None
     again = evo.records[1]
     assert again["evaluated_by"] == again["evaluated_2x_by"] == "sim-a"
+    assert not (tmp_path / "run" / "pending" / "c0001.json").exists()
     assert any("stopped after 4 of 8 chunks" in n for n in again["notes"])
     assert went_on["steps_2x"] == 2048 and went_on["timings"]["longer_s"] > 0
     for key in ("fitness_final", "fitness_2x", "per_seed_2x", "curves_2x", "fitness"):

@@ -132,10 +132,34 @@ def test_resume_after_sigkill_loses_and_repeats_nothing(tmp_path):
     assert [r["id"] for r in after] == [f"c{i:04d}" for i in range(5)]
     assert after[:len(before)] == before  # finished candidates kept, not evaluated again
     assert "best success" in done.stdout
+    assert not list((out / "pending").glob("*"))  # the killed one's proposal, taken up
 
     shown = subprocess.run([sys.executable, "-m", "limen.cli", "show", str(out)],
                            capture_output=True, text=True, timeout=120)
     assert shown.returncode == 0 and "c0004" in shown.stdout and "archive" in shown.stdout
+
+
+def test_a_stopped_candidate_is_taken_up_not_proposed_again(tmp_path):
+    """A proposal (an LLM call paid for) survives a stop before its candidate finished:
+    the resumed run evaluates that one, with its cost counted once, and asks no more."""
+    settings = Settings(task="gridworld-easy", iterations=2, budget=TINY)
+    store = RunStore(tmp_path / "run")
+    first = Evolution(settings, store, mutator=Scripted([GOOD]))
+    first.resume()
+    proposed, _ = first.propose(1)
+    proposed["meta"] = {"llm": {"cost_usd": 0.25}}  # as an LLM mutator's record says
+    store.write_pending("c0001", {"record": proposed})
+    first.worker.close()  # stopped here: c0001 trained by no one
+
+    again = Evolution(settings, store, mutator=Scripted([SYNTAX]))
+    assert again.resume() == [0, 1, 2]
+    record, failed = again.propose(1)
+    assert failed is None and record == proposed
+    assert again.mutator.sources == [SYNTAX]  # not asked for c0001
+    again._finish(record, {"ok": False, "stage": "x", "error": "e", "failure": "error"})
+    assert store.pending("c0001") is None and again.cost() == 0.25
+    again.worker.close()
+    assert [r["id"] for r in RunStore(store.root).load()] == ["c0001"]
 
 
 def test_torn_last_line_is_dropped(tmp_path):

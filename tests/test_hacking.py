@@ -6,6 +6,8 @@ import signal
 import subprocess
 import sys
 
+import pytest
+
 from conftest import TINY
 
 from limen.evolve import Evolution, Settings
@@ -82,8 +84,11 @@ class Recording:
 
     def __init__(self, worker):
         self.worker, self.budgets, self.no_time, self.kill = worker, [], False, False
+        self.stop_2x = False  # as Ctrl-C as a 2x job starts
 
     def run(self, fn, kwargs, on_progress=None, **kw):
+        if self.stop_2x and kwargs["budget"]["full_steps"] > TINY["full_steps"]:
+            raise KeyboardInterrupt
         self.budgets.append(dict(kwargs["budget"]))
         if self.no_time and kwargs.get("longer"):
             kwargs = {**kwargs, "longer": {**kwargs["longer"], "seconds": 0.0}}
@@ -111,21 +116,33 @@ def _same_as_default(easy):
 
 
 def test_robust_fitness_trains_twice_only_for_an_archive_entrant(tmp_path, easy):
+    """And a run stopped as the 2x starts keeps the 1x: resumed, it trains only the 2x."""
     settings = Settings(task="gridworld-easy", iterations=1, budget=TINY, seconds=300,
                         fitness="robust")
     evo = Evolution(settings, RunStore(tmp_path / "run"), mutator=_same_as_default(easy))
     evo.worker = Recording(evo.worker)
+    evo.worker.stop_2x = True
     try:
-        evo.restore()
-        default = evo.step(0)  # the archive is empty: it enters, so it trains again at 2x
-        assert [b["full_steps"] for b in evo.worker.budgets] == [1024, 2048]
+        evo.resume()
+        with pytest.raises(KeyboardInterrupt):  # the archive is empty: it enters, so 2x
+            evo.step(0)
+        assert [b["full_steps"] for b in evo.worker.budgets] == [1024]
+    finally:
+        evo.worker.close()
+    evo = Evolution(settings, RunStore(tmp_path / "run"), mutator=_same_as_default(easy))
+    evo.worker = Recording(evo.worker)
+    try:
+        assert evo.resume() == [0, 1]
+        default = evo.step(0)  # its 1x was kept in pending/: only the 2x trains
+        assert [b["full_steps"] for b in evo.worker.budgets] == [2048]
+        assert default["steps_per_seed"] == 1024 and len(default["curves"]) == 4
         assert default["steps_2x"] == 2048 and len(default["per_seed_2x"]) == TINY["seeds"]
         assert default["fitness"] == min(default["fitness_final"], default["fitness_2x"])
         # A perfect elite holds the cell: the same interface again cannot enter it.
         evo.archive.cells[evo.archive.cell(default["obs_dim"], default["reward_nodes"])] = \
             {**default, "id": "perfect", "fitness": 1.0}
         again = evo.step(1)
-        assert [b["full_steps"] for b in evo.worker.budgets] == [1024, 2048, 1024]
+        assert [b["full_steps"] for b in evo.worker.budgets] == [2048, 1024]
         assert again["fitness_2x"] is None and again["fitness"] == again["fitness_final"]
     finally:
         evo.worker.close()
