@@ -3,7 +3,8 @@
 # 10 minutes, a session has 30). It resumes PREVIOUS (a run archive an earlier call
 # returned, or a results folder such as bench/runs/TASK), runs `limen evolve --resume`
 # until ITERATIONS are done or SECONDS pass (then SIGINT: finished candidates are kept,
-# the one in training is redone next call), and packs the run directory into ONE file,
+# the one in training trains again next call, from its proposal kept in pending/), and
+# packs the run directory into ONE file,
 # OUTDIR/run-TASK.tgz (the device returns at most 8 files of 16 MiB each).
 #
 #   bash bench/device_evolve_resume.sh OUTDIR TASK ITERATIONS SECONDS [PREVIOUS|-] [evolve args]
