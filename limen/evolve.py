@@ -220,7 +220,7 @@ class Evolution:
 
     def _run(self, record: dict, worker: Worker | None = None) -> dict:
         """Train a prepared candidate in the worker (safe off the calling thread: no parsing,
-        no writes; CPython's ast.parse is not thread-safe)."""
+        CPython's ast.parse is not thread-safe; its one write is its own pending/ file)."""
         self.emit("stage", id=record["id"], stage="queued")
         worker = worker or self.worker
         result = self.trained.pop(record["id"], None) or self._train(
