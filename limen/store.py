@@ -96,7 +96,6 @@ class RunStore:
         atomic_write(path, json.dumps(transcript, indent=1) + "\n")
         return path
 
-
     def write_pending(self, cid: str, data: dict) -> None:
         (self.root / "pending").mkdir(exist_ok=True)
         atomic_write(self.root / "pending" / f"{cid}.json", json.dumps(data) + "\n")
