@@ -241,8 +241,7 @@ class DistributedEvolution:
                 "observation": record["observation"], "reward": record["reward"],
                 "budget": s.budget, "ppo": s.ppo, "seed": s.seed,
                 "seconds": s.seconds, "memory_mb": s.memory_mb,
-                "run_dir": str(self.evo.store.root.resolve()),
-                "longer": self.evo._longer() if s.fitness == "robust" else None}
+                "run_dir": str(self.evo.store.root.resolve())}
 
     def pump(self) -> list[dict]:
         """Propose while there is room; returns the messages to publish now."""
@@ -270,7 +269,9 @@ class DistributedEvolution:
                 continue
             self.pending[record["id"]] = record
             self.started[record["id"]] = t0
-            out.append(self.dispatcher.offer(record["id"], self._payload(record)))
+            longer = self.evo._longer() if self.evo.s.fitness == "robust" else None
+            out.append(self.dispatcher.offer(record["id"],
+                                             {**self._payload(record), "longer": longer}))
         if not self.todo and not self.pending and self.rollout and not self._rollout_offered:
             best = self.evo.best()
             self._rollout_offered = True
@@ -317,7 +318,7 @@ class DistributedEvolution:
         second = f"{record['id']}-2x"
         self.pending[second], self.started[second], self.first[second] = record, started, first
         self.queued.append(self.dispatcher.offer(
-            second, {**self._payload(record), "budget": twice, "longer": None}))
+            second, {**self._payload(record), "budget": twice}))
         return True
 
     @property

@@ -262,7 +262,7 @@ def test_robust_fitness_over_the_protocol_goes_on_in_the_job_or_offers_a_2x_job(
         worker.close()
     assert [m["job"] for m in offered] == ["c0000", "c0001", "c0001-2x"]
     assert offered[2]["payload"]["budget"]["full_steps"] == 2 * TINY["full_steps"]
-    assert offered[2]["payload"]["longer"] is None
+    assert "longer" not in offered[2]["payload"]  # the 2x job trains from the start
     again = evo.records[1]
     assert again["evaluated_by"] == again["evaluated_2x_by"] == "sim-a"
     assert not (tmp_path / "run" / "pending" / "c0001.json").exists()
