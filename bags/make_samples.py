@@ -1,4 +1,4 @@
-"""Writes the sample bags with the sim node's own rollout function (limen.sim_jobs.rollout):
+"""Writes the sample bags with the sim node's own rollout function (limen.robot.sim_jobs.rollout):
 train the task's default interface, roll out one episode, write the rosbag2 bag.
 
     python bags/make_samples.py            # from the repository root
@@ -19,8 +19,8 @@ SAMPLES = {  # task -> budget overrides: Easy learns in 500 k steps; Go1 is CPU-
 
 
 def main(names):
-    from limen.sandbox import Limits, Worker
-    from limen.sim_jobs import rollout
+    from limen.safety.sandbox import Limits, Worker
+    from limen.robot.sim_jobs import rollout
     from limen.task import load_task
 
     for name in names or SAMPLES:

@@ -1,4 +1,4 @@
-"""LIMEN's CPU Cholesky and triangular solves (limen/cpu_linalg.py) against jaxlib's LAPACK
+"""LIMEN's CPU Cholesky and triangular solves (limen/training/cpu_linalg.py) against jaxlib's LAPACK
 lowering, at MJX's sizes (Panda nv = 9, Go1 nv = 18), then one batched MJX Go1 step.
 Each side runs in its own process (the lowering is chosen per process); ratios are ours
 over LAPACK's, measured in this one run.
@@ -38,7 +38,7 @@ def measure(ours: bool, envs: int, steps: int) -> dict:
     import jax.numpy as jnp
     import jax.scipy.linalg as jsl
 
-    from limen import cpu_linalg
+    from limen.training import cpu_linalg
 
     if ours:
         cpu_linalg.install()
@@ -86,7 +86,7 @@ def main():
     env = dict(os.environ, JAX_PLATFORMS="cpu", PYTHONPATH=str(ROOT))
     sides = {}
     for side in ("lapack", "limen"):
-        try:  # LAPACK's side can hang for good (the reason for limen/cpu_linalg.py)
+        try:  # LAPACK's side can hang for good (the reason for limen/training/cpu_linalg.py)
             run = subprocess.run([sys.executable, __file__, "--side", side, "--envs",
                                   str(args.envs), "--steps", str(args.steps)], env=env,
                                  capture_output=True, text=True, check=True,

@@ -60,8 +60,8 @@ def raw_env_steps_per_s(task, num_envs: int, steps: int) -> float:
 
 
 def train_steps_per_s(task, interface, budget, chunks_to_time=2):
-    from limen.evaluate import check
-    from limen.ppo import PPOConfig, compile_trainer, make_trainer
+    from limen.training.evaluate import check
+    from limen.training.ppo import PPOConfig, compile_trainer, make_trainer
 
     c = check(task, interface)
     trainer = make_trainer(task, c.get_observation, c.compute_reward, c.obs_dim, budget,
@@ -81,7 +81,7 @@ def train_steps_per_s(task, interface, budget, chunks_to_time=2):
 def candidate_seconds(worker, task_name: str, interface, budget: dict) -> dict:
     """One candidate through the sandboxed worker, exactly as ``limen evolve`` runs it."""
     t0 = time.perf_counter()
-    out = worker.run("limen.evolve:evaluate_job",
+    out = worker.run("limen.evolution.evolve:evaluate_job",
                      {"task": task_name, "observation": interface.observation,
                       "reward": interface.reward, "budget": budget, "ppo": {}, "seed": 0})
     wall = time.perf_counter() - t0
@@ -102,7 +102,7 @@ def main():
     ap.add_argument("--skip-candidates", action="store_true")
     args = ap.parse_args()
 
-    from limen.program import Interface
+    from limen.safety.program import Interface
     from limen.task import load_task
     from offline_chain import offline_chain
 
@@ -129,7 +129,7 @@ def main():
         rows[f"ratio_{label}"] = sps / rows["raw_env_steps_per_s"]
 
     if not args.skip_candidates:
-        from limen.sandbox import Limits, Worker
+        from limen.safety.sandbox import Limits, Worker
         from limen.task import worker_env
 
         # As in a run: one worker serves every candidate. The first job pays the worker's

@@ -83,8 +83,8 @@ def main() -> int:
     p.add_argument("--json", default=None)
     args = p.parse_args()
 
-    from limen.evaluate import evaluate_interface
-    from limen.program import Interface
+    from limen.training.evaluate import evaluate_interface
+    from limen.safety.program import Interface
     from limen.task import load_task
 
     task = load_task(args.task)
@@ -129,8 +129,8 @@ def main() -> int:
     else:
         print("training failed:", r.get("error"), r.get("trace", ""))
     if args.rollout and r.get("policy"):
-        from limen.policy import load_policy
-        from limen.rollout import rollout
+        from limen.robot.policy import load_policy
+        from limen.robot.rollout import rollout
         pol = load_policy(r["policy"])
         t0 = time.perf_counter()
         trajs = [rollout(task, Interface.from_text(pol.interface_source), pol, seed=s)

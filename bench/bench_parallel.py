@@ -23,8 +23,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 
 def one(task, candidates, budget, devices, workers, root):
-    from limen.evolve import Evolution, Settings
-    from limen.store import RunStore
+    from limen.evolution.evolve import Evolution, Settings
+    from limen.evolution.store import RunStore
 
     s = Settings(task=task, iterations=candidates - 1, budget=budget, devices=devices,
                  workers=workers)

@@ -3,7 +3,7 @@
 Where the learning rate does not anneal (Go1, Panda; here forced for any task), the
 worker goes on from the 1x runners to 2x in the same job. Before, the 2x trained from the
 start in a second job. Both are timed as the evolution loop runs them (a sandboxed
-worker, `limen.evolve:evaluate_job`), after one warm-up job that fills the compile cache,
+worker, `limen.evolution.evolve:evaluate_job`), after one warm-up job that fills the compile cache,
 so neither pays a cold compile the other does not; the 2x results must agree.
 
     python bench/bench_robust.py --task gridworld-easy --full-steps 262144 --seeds 2
@@ -24,8 +24,8 @@ os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
 
 
 def main() -> None:
-    from limen.evolve import ROBUST_FACTOR, Evolution, Settings
-    from limen.store import RunStore
+    from limen.evolution.evolve import ROBUST_FACTOR, Evolution, Settings
+    from limen.evolution.store import RunStore
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--task", default="gridworld-easy")

@@ -6,7 +6,7 @@ messages a frame) and a gridworld state; bag write/read throughput.
     python bench/bench_ros.py --bags-only        # bag write/read alone (first, second bag)
 
 Builds ros_ws with colcon into a temp dir and starts ``phi`` as ``ros2 run`` would. Raw
-messages carry their step stamp (``limen.phi``); every observation is matched to its
+messages carry their step stamp (``limen.robot.phi``); every observation is matched to its
 frame by that stamp, so latency is measured at every rate, 1 kHz included.
 """
 
@@ -26,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 from ros_nodes import Nodes, build_workspace  # noqa: E402
 
 def interface_file(task, path: Path) -> Path:
-    from limen.program import Interface, exported
+    from limen.safety.program import Interface, exported
 
     path.write_text(exported(Interface(task.default_observation, task.default_reward), "bench",
                              task.constants))
@@ -36,7 +36,7 @@ def interface_file(task, path: Path) -> Path:
 def bag_throughput(task, base: Path, steps: int) -> dict:
     import jax
 
-    from limen.bags import Trajectory, read_bag, write_bag
+    from limen.robot.bags import Trajectory, read_bag, write_bag
 
     raw1 = task.raw_from_state(task.reset(jax.random.key(0)))
     raw = {k: np.repeat(v[None], steps, 0) for k, v in raw1.items()}
@@ -72,13 +72,13 @@ def cpu_s(pid: int, thread: int | None = None) -> float:
 
 
 def frame_message(task):
-    """The task's first raw state as one raw_frame message (limen.raw_frame)."""
+    """The task's first raw state as one raw_frame message (limen.robot.raw_frame)."""
     import jax
     from std_msgs.msg import Float64MultiArray
 
-    from limen import raw_frame
-    from limen.bags import task_raw_fields, topic
-    from limen.phi import FrameLayout
+    from limen.robot import raw_frame
+    from limen.robot.bags import task_raw_fields, topic
+    from limen.robot.phi import FrameLayout
 
     layout = FrameLayout(task_raw_fields(task))
     raw = task.raw_from_state(task.reset(jax.random.key(0)))
@@ -98,8 +98,8 @@ def raw_messages(task):
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray, Int32MultiArray, MultiArrayDimension
 
-    from limen.bags import JOINT_FIELDS, raw_field_topic, task_raw_fields
-    from limen.stamps import stamp_label
+    from limen.robot.bags import JOINT_FIELDS, raw_field_topic, task_raw_fields
+    from limen.robot.stamps import stamp_label
 
     fields = task_raw_fields(task)
     raw = {k: np.asarray(v) for k, v in task.raw_from_state(task.reset(jax.random.key(0))).items()}
@@ -139,8 +139,8 @@ def phi_figures(task, base, nodes, frames, seconds, rates, policy=None, packed=F
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float32MultiArray, String
 
-    from limen.bags import topic
-    from limen.stamps import stamp_of
+    from limen.robot.bags import topic
+    from limen.robot.stamps import stamp_of
 
     label = task.name.replace("-", "_")
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
@@ -241,7 +241,7 @@ def main():
     ap.add_argument("--rt-priority", type=int, default=0, help="with --frame: again with "
                     "phi's callbacks on SCHED_FIFO at this priority (needs CAP_SYS_NICE)")
     ap.add_argument("--frame", action="store_true", help="also Go1 as one raw_frame message "
-                    "a step (limen.raw_frame, phi -p input:=frame)")
+                    "a step (limen.robot.raw_frame, phi -p input:=frame)")
     args = ap.parse_args()
 
     import rclpy

@@ -78,7 +78,7 @@ def main():
     a = p.parse_args()
     if not 0 <= a.margin < 1:
         p.error("--margin must be in [0, 1)")
-    from limen.store import RunStore
+    from limen.evolution.store import RunStore
 
     records = RunStore(a.run).load()
     try:

@@ -21,7 +21,7 @@ CHILD = r"""
 import json, sys, time
 t0 = time.perf_counter()
 sys.path.insert(0, sys.argv[2])
-from limen.evaluate import evaluate_interface
+from limen.training.evaluate import evaluate_interface
 from limen.task import load_task
 from offline_chain import offline_chain
 task = load_task(sys.argv[1])

@@ -71,7 +71,7 @@ def _trainer_preset(task_name: str, name: str | None) -> tuple[dict, dict]:
     task has no such preset."""
     if not name:
         return {}, {}
-    from limen.ppo import preset_overrides
+    from limen.training.ppo import preset_overrides
     from limen.task import load_task
     return preset_overrides(load_task(task_name), name)
 
@@ -96,9 +96,9 @@ def cmd_evolve(args) -> int:
 
     _leave_accelerator_to_worker()
 
-    from limen.display import Progress
-    from limen.evolve import Evolution, Settings
-    from limen.store import RunStore
+    from limen.report.display import Progress
+    from limen.evolution.evolve import Evolution, Settings
+    from limen.evolution.store import RunStore
 
     console = Console()
     store = RunStore(args.out)
@@ -209,9 +209,9 @@ def cmd_prompt(args) -> int:
     import random
 
     _leave_accelerator_to_worker()
-    from limen.evolve import Evolution, Settings
+    from limen.evolution.evolve import Evolution, Settings
     from limen.mutators import prompt
-    from limen.store import RunStore
+    from limen.evolution.store import RunStore
 
     store = RunStore(args.run)
     if not store.exists():
@@ -241,17 +241,17 @@ FRESH_SEEDS = 1000  # --longer trains on key(seed + this): seeds no run of seed 
 def _print_chunks(**event) -> None:
     """A line per finished chunk, flushed: a long or killed eval shows its curve so far
     (with --json, sys.stdout is stderr here)."""
-    from limen.display import chunk_line
+    from limen.report.display import chunk_line
 
     if (line := chunk_line(event)) is not None:
         print(line, flush=True)
 
 
 def cmd_eval(args) -> int:
-    from limen.evaluate import evaluate_interface, read_at_budget
-    from limen.hacking import annotate, describe
-    from limen.ppo import config_for
-    from limen.program import Interface
+    from limen.training.evaluate import evaluate_interface, read_at_budget
+    from limen.training.hacking import annotate, describe
+    from limen.training.ppo import config_for
+    from limen.safety.program import Interface
     from limen.task import load_task
 
     if not args.no_sandbox:
@@ -290,11 +290,11 @@ def cmd_eval(args) -> int:
     policy_dir = str(Path(args.policy).resolve()) if args.policy else None
     cfg = config_for(task, **ppo)
     if not args.no_sandbox:
-        from limen.sandbox import Limits, Worker
+        from limen.safety.sandbox import Limits, Worker
         from limen.task import worker_env
 
         with Worker(Limits(args.seconds, args.memory_mb), env=worker_env(task)) as w:
-            out = w.run("limen.evolve:evaluate_job",
+            out = w.run("limen.evolution.evolve:evaluate_job",
                         {"task": args.task, "observation": text, "reward": reward,
                          "budget": overrides, "ppo": ppo, "seed": seed,
                          "policy_dir": policy_dir}, on_progress=_print_chunks)
@@ -343,8 +343,8 @@ def cmd_eval(args) -> int:
 def cmd_show(args) -> int:
     from rich.console import Console
 
-    from limen.display import archive_table, candidates_table, hacking_lines
-    from limen.store import load_run
+    from limen.report.display import archive_table, candidates_table, hacking_lines
+    from limen.evolution.store import load_run
 
     try:
         run = load_run(args.run)
@@ -372,9 +372,9 @@ def cmd_ablate(args) -> int:
     from rich.console import Console
 
     _leave_accelerator_to_worker()
-    from limen.ablate import Ablation
-    from limen.display import Progress
-    from limen.evolve import Settings
+    from limen.evolution.ablate import Ablation
+    from limen.report.display import Progress
+    from limen.evolution.evolve import Settings
 
     console = Console()
     try:
@@ -423,7 +423,7 @@ def cmd_ablate(args) -> int:
 
 def cmd_report(args) -> int:
     """One self-contained HTML page for runs (and ablation folders)."""
-    from limen.report import write_report
+    from limen.report.page import write_report
 
     out = Path(args.out) if args.out else Path(args.runs[0]) / "report.html"
     try:
@@ -453,7 +453,7 @@ def cmd_tasks(args) -> int:
 
 def cmd_score(args) -> int:
     """Re-score a recorded trajectory (a rosbag2 bag from the ROS bridge) offline."""
-    from limen.phi import score
+    from limen.robot.phi import score
 
     for path in (args.bag, args.interface):
         if not Path(path).exists():

@@ -175,7 +175,7 @@ _FILE_TASKS: dict[tuple, Task] = {}  # (path, mtime, size) -> the task that file
 
 def load_task(name: str) -> Task:
     """A task by its name (``gridworld-easy``) or by a path to its .py file."""
-    from limen import cpu_linalg
+    from limen.training import cpu_linalg
 
     cpu_linalg.install()  # any task's batched factorisations would otherwise hang a small CPU
     if name.endswith(".py"):

@@ -228,7 +228,7 @@ def xland_task(*, name, description, env_id, goal, rules, init_tiles, max_steps,
 
 
 def raw_fields(height: int, width: int) -> dict:
-    """The raw state a robot-side φ receives, field -> (shape, dtype) (see ``limen.bags``)."""
+    """The raw state a robot-side φ receives, field -> (shape, dtype) (see ``limen.robot.bags``)."""
     return {"grid": ((height, width, 2), "uint8"), "position": ((2,), "int32"),
             "direction": ((), "int32"), "pocket": ((2,), "uint8"), "step_num": ((), "int32")}
 

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from conftest import TINY
 
-from limen.ablate import CONFIGS, Ablation
-from limen.evolve import Settings
+from limen.evolution.ablate import CONFIGS, Ablation
+from limen.evolution.evolve import Settings
 from limen.mutators import Proposal
-from limen.program import Interface
+from limen.safety.program import Interface
 
 
 class Default:

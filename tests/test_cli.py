@@ -40,7 +40,7 @@ def test_eval_missing_file_and_unknown_task(tmp_path):
 
 
 def test_eval_trains_and_scores_an_exported_interface(tmp_path, easy):
-    from limen.program import Interface, combine
+    from limen.safety.program import Interface, combine
 
     f = tmp_path / "default.py"
     f.write_text(combine(Interface(easy.default_observation, easy.default_reward), "default"))
@@ -50,7 +50,7 @@ def test_eval_trains_and_scores_an_exported_interface(tmp_path, easy):
     assert r.returncode == 0, r.stderr
     assert "gridworld-easy: success" in r.stdout and "obs dim 98" in r.stdout
     # the exported bundle is one the robot side loads: interface and a NumPy actor
-    from limen.policy import load_policy
+    from limen.robot.policy import load_policy
 
     policy = load_policy(tmp_path / "bundle")
     assert policy.obs_dim == 98 and "def get_observation" in policy.interface_source

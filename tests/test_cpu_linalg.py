@@ -1,4 +1,4 @@
-"""The CPU Cholesky that MuJoCo tasks use (limen/cpu_linalg.py): same factors and
+"""The CPU Cholesky that MuJoCo tasks use (limen/training/cpu_linalg.py): same factors and
 failure rule as JAX's LAPACK lowering, no LAPACK call left in a batched factorisation,
 and the cases it leaves to JAX."""
 
@@ -12,7 +12,7 @@ import numpy as np
 import jax
 import jax.numpy as jnp
 
-from limen import cpu_linalg
+from limen.training import cpu_linalg
 
 
 def _spd(batch, n, seed=0):

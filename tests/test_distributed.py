@@ -4,8 +4,8 @@ Plain Python, no ROS."""
 
 import numpy as np
 
-from limen.distributed import Claimant, Dispatcher
-from limen.phi import FrameAssembler
+from limen.evolution.distributed import Claimant, Dispatcher
+from limen.robot.phi import FrameAssembler
 
 
 class Clock:
@@ -117,9 +117,9 @@ def test_forged_results_and_heartbeats_are_counted_and_dropped():
 def test_a_forged_result_leaves_the_run_directory_unchanged(tmp_path):
     """Three candidates offered by the evolution driver, two granted; results forged for
     them reach neither candidates.jsonl nor the archive; the holder's own result does."""
-    from limen.distributed import DistributedEvolution
-    from limen.evolve import Evolution, Settings
-    from limen.store import RunStore
+    from limen.evolution.distributed import DistributedEvolution
+    from limen.evolution.evolve import Evolution, Settings
+    from limen.evolution.store import RunStore
 
     store = RunStore(tmp_path / "run")
     evo = Evolution(Settings(task="gridworld-easy", mutator="offline", iterations=2), store)
@@ -210,13 +210,13 @@ def test_robust_fitness_over_the_protocol_goes_on_in_the_job_or_offers_a_2x_job(
     give the 2x a local run gives, to the bit."""
     from conftest import TINY
 
-    from limen import sim_jobs
-    from limen.distributed import DistributedEvolution
-    from limen.evolve import Evolution, Settings
+    from limen.robot import sim_jobs
+    from limen.evolution.distributed import DistributedEvolution
+    from limen.evolution.evolve import Evolution, Settings
     from limen.mutators import Proposal
-    from limen.program import Interface
-    from limen.sandbox import Worker
-    from limen.store import RunStore
+    from limen.safety.program import Interface
+    from limen.safety.sandbox import Worker
+    from limen.evolution.store import RunStore
 
     class Again:
         name = "again"

@@ -10,10 +10,10 @@ from pathlib import Path
 
 from conftest import TINY
 
-from limen.evolve import Evolution, Settings
+from limen.evolution.evolve import Evolution, Settings
 from limen.mutators import Proposal
-from limen.program import Interface
-from limen.store import RunStore
+from limen.safety.program import Interface
+from limen.evolution.store import RunStore
 
 GOOD = '''
 import jax
@@ -62,7 +62,7 @@ def test_hanging_and_memory_hungry_candidates_are_contained(tmp_path):
 
 
 def test_run_goes_on_past_failures_and_exports_the_best(tmp_path):
-    from limen.evaluate import check
+    from limen.training.evaluate import check
     from limen.task import load_task
 
     settings = Settings(task="gridworld-easy", iterations=3, budget=TINY, seconds=300)
@@ -176,7 +176,7 @@ def test_torn_last_line_is_dropped(tmp_path):
 
 def _session(sid: int) -> list[int]:
     """Live processes of session ``sid`` (a zombie waiting for its reaper is not live)."""
-    from limen.isolation import stat_fields
+    from limen.safety.isolation import stat_fields
     stats = {int(d): stat_fields(int(d)) for d in os.listdir("/proc") if d.isdigit()}
     return [p for p, f in stats.items() if f and f[0] not in ("Z", "X") and int(f[3]) == sid]
 

@@ -6,8 +6,8 @@ import jax
 import numpy as np
 import pytest
 
-from limen.evaluate import check, sample_transitions
-from limen.program import Interface, Rejected, check_static
+from limen.training.evaluate import check, sample_transitions
+from limen.safety.program import Interface, Rejected, check_static
 
 REWARD = "def compute_reward(state, action, next_state):\n    return 0.0\n"
 

@@ -4,8 +4,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from limen.evaluate import check
-from limen.program import Interface
+from limen.training.evaluate import check
+from limen.safety.program import Interface
 from limen.task import load_task
 
 

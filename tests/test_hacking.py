@@ -10,10 +10,10 @@ import pytest
 
 from conftest import TINY
 
-from limen.evolve import Evolution, Settings
-from limen.hacking import annotate, collapse, describe, hacking_check
+from limen.evolution.evolve import Evolution, Settings
+from limen.training.hacking import annotate, collapse, describe, hacking_check
 from limen.mutators.prompt import scores
-from limen.store import RunStore
+from limen.evolution.store import RunStore
 
 
 def curves(success, returns, seeds=2):
@@ -105,7 +105,7 @@ class Recording:
 
 def _same_as_default(easy):
     from limen.mutators import Proposal
-    from limen.program import Interface
+    from limen.safety.program import Interface
 
     class Again:
         name = "again"
@@ -188,7 +188,7 @@ def test_robust_fitness_goes_on_in_the_same_job_where_the_learning_rate_is_const
 
 
 def test_eval_longer_retrains_on_fresh_seeds(tmp_path, easy):
-    from limen.program import Interface, combine
+    from limen.safety.program import Interface, combine
 
     f = tmp_path / "default.py"
     f.write_text(combine(Interface(easy.default_observation, easy.default_reward), "default"))
@@ -216,9 +216,9 @@ def test_eval_longer_retrains_on_fresh_seeds(tmp_path, easy):
 def test_an_unannealed_2x_training_passes_through_the_whole_1x_training(easy):
     """Where the learning rate is constant (Go1, Panda), a 2x re-training's checkpoint at
     the budget is the 1x training on the same seeds, to the bit: one run gives both."""
-    from limen.evaluate import evaluate_interface, read_at_budget
-    from limen.ppo import config_for, prefix_checkpoint
-    from limen.program import Interface
+    from limen.training.evaluate import evaluate_interface, read_at_budget
+    from limen.training.ppo import config_for, prefix_checkpoint
+    from limen.safety.program import Interface
 
     iface = Interface(easy.default_observation, easy.default_reward)
     budget = easy.budget._replace(**TINY)

@@ -11,7 +11,7 @@ from limen.mutators.clients import (DEFAULT_MODELS, AnthropicClient, ClientSetti
                                     make_client)
 from limen.mutators.cost import Prices
 from limen.mutators.prompt import Templates, build, scores
-from limen.program import Interface
+from limen.safety.program import Interface
 
 PARENT = Interface("def get_observation(state):\n    return 1\n",
                    "def compute_reward(state, action, next_state):\n    return 0\n")

@@ -12,11 +12,11 @@ import pytest
 from conftest import TINY
 from llm_server import MODELS, FakeLLM
 
-from limen.evolve import Evolution, Settings
+from limen.evolution.evolve import Evolution, Settings
 from limen.mutators import make_mutator
 from limen.mutators.clients import ClientSettings
 from limen.mutators.cost import Prices
-from limen.store import RunStore
+from limen.evolution.store import RunStore
 
 BOTH = '''Idea: position, direction and pocket; reward holding the pyramid.
 

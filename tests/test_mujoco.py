@@ -15,12 +15,12 @@ pytest.importorskip("mujoco.mjx")
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
-from limen.bags import task_raw_fields  # noqa: E402
-from limen.evaluate import evaluate_interface  # noqa: E402
-from limen.policy import load_policy, save_policy  # noqa: E402
-from limen.ppo import init_policy  # noqa: E402
-from limen.program import Interface, Rejected, run_checks, trace_interface  # noqa: E402
-from limen.rollout import interface_functions, rollout  # noqa: E402
+from limen.robot.bags import task_raw_fields  # noqa: E402
+from limen.training.evaluate import evaluate_interface  # noqa: E402
+from limen.robot.policy import load_policy, save_policy  # noqa: E402
+from limen.training.ppo import init_policy  # noqa: E402
+from limen.safety.program import Interface, Rejected, run_checks, trace_interface  # noqa: E402
+from limen.robot.rollout import interface_functions, rollout  # noqa: E402
 from tasks import go1_push, panda_track  # noqa: E402
 
 # An interface in the paper's style: info readings, raw data fields, task constants.
@@ -140,7 +140,7 @@ def test_go1_reset_step_and_termination(go1, go1_step):
 
 @pytest.mark.parametrize("source", ["default", "paper"])
 def test_go1_interfaces_on_real_states(go1, source):
-    from limen.evaluate import _transitions
+    from limen.training.evaluate import _transitions
     iface = (Interface(go1.default_observation, go1.default_reward) if source == "default"
              else Interface.from_text(PAPER_STYLE_GO1))
     checked = trace_interface(iface, go1.constants, lambda: _transitions(go1))
@@ -159,7 +159,7 @@ SIM_READER_REWARD = PAPER_STYLE_GO1.replace(
                                          (SIM_READER_REWARD, "compute_reward")])
 def test_programs_reading_simulator_internals_are_rejected(go1, source, what):
     # state.sim is absent on the robot and in bag replays: such a program must not train.
-    from limen.evaluate import _transitions
+    from limen.training.evaluate import _transitions
     with pytest.raises(Rejected) as e:
         trace_interface(Interface.from_text(source), go1.constants, lambda: _transitions(go1))
     assert e.value.message.startswith(what) and "state.sim[" in e.value.message
@@ -272,7 +272,7 @@ def test_panda_native_matches_mjx(panda, panda_run):
 
 
 def test_a_batched_mjx_step_calls_no_lapack_on_the_cpu(go1):
-    # jaxlib's LAPACK Cholesky can wedge XLA's CPU pool inside MJX (limen/cpu_linalg.py):
+    # jaxlib's LAPACK Cholesky can wedge XLA's CPU pool inside MJX (limen/training/cpu_linalg.py):
     # loading a MuJoCo task lowers it to plain XLA ops instead.
     keys = jax.random.split(jax.random.key(0), 64)
     states = jax.vmap(go1.reset)(keys)

@@ -4,7 +4,7 @@ import random
 
 import pytest
 
-from limen.evaluate import check
+from limen.training.evaluate import check
 from limen.mutators import MutationContext, make_mutator
 from limen.mutators import xland_genes
 
@@ -40,7 +40,7 @@ def test_every_feature_and_term_renders_and_checks(medium, easy):
         rest = [f for f in genome["obs"] if f not in views]
         for obs in (rest + views[:3], rest + views[3:]):
             src = xland_genes.render({"obs": obs, "reward": genome["reward"]}, hints)
-            from limen.program import Interface
+            from limen.safety.program import Interface
             c = check(task, Interface.from_text(src))
             assert c.obs_dim > 30
 
@@ -105,7 +105,7 @@ def test_walking_distance_goes_round_walls_and_through_doors(hard):
 
     src = xland_genes.render({"obs": ["path_ego", "path_dist"], "reward": {"path": 0.1}},
                              hard.offline)
-    from limen.program import load_function
+    from limen.safety.program import load_function
     helper = load_function(src, "observation", "_walk", hard.constants)  # as a worker loads it
     ns = helper.__globals__  # the program's own constants: PICK, CARRY, TARGET, ...
     walk = jax.jit(helper)

@@ -8,9 +8,9 @@ import pytest
 
 from conftest import TINY
 
-from limen.ppo import PPOConfig, config_for, make_trainer, preset_overrides
-from limen.program import Interface, combine
-from limen.recurrent import init_recurrent, recurrent_step, replay_sequence
+from limen.training.ppo import PPOConfig, config_for, make_trainer, preset_overrides
+from limen.safety.program import Interface, combine
+from limen.training.recurrent import init_recurrent, recurrent_step, replay_sequence
 from limen.task import Budget, EnvStep, Task
 
 # A 32-env preset run needs num_envs divisible by its 16 minibatches; TINY has 32.
@@ -131,16 +131,16 @@ def test_paper_preset_trains_a_gridworld_through_the_cli(tmp_path, easy, monkeyp
     """``limen eval --ppo paper``: the recurrent net and the preset's budget under the
     user's flags reach the trainer (in process, to see them; the sandboxed worker gets
     the same dicts as JSON), and it trains with finite learning curves."""
-    import limen.evaluate
+    import limen.training.evaluate
     from limen.cli import main
 
     seen = {}
-    real = limen.evaluate.make_trainer
+    real = limen.training.evaluate.make_trainer
 
     def spy(task, observe, reward, obs_dim, budget, cfg):
         seen.update(cfg=cfg, budget=budget)
         return real(task, observe, reward, obs_dim, budget, cfg)
-    monkeypatch.setattr(limen.evaluate, "make_trainer", spy)
+    monkeypatch.setattr(limen.training.evaluate, "make_trainer", spy)
     f = tmp_path / "default.py"
     f.write_text(combine(Interface(easy.default_observation, easy.default_reward), "default"))
     assert main(["eval", "--task", "gridworld-easy", "--interface", str(f), "--ppo", "paper",
@@ -156,7 +156,7 @@ def test_paper_preset_trains_a_gridworld_through_the_cli(tmp_path, easy, monkeyp
             assert np.all(np.isfinite(c[key])), (key, c[key])
     # Asked to keep the policy (save_policies, a ROS rollout), a recurrent run says it
     # cannot instead of failing the candidate (the same graphs: from the XLA cache).
-    kept = limen.evaluate.evaluate_interface(
+    kept = limen.training.evaluate.evaluate_interface(
         easy, Interface(easy.default_observation, easy.default_reward), budget, cfg,
         policy_dir=tmp_path / "policy")
     assert kept["ok"] and "policy" not in kept and not (tmp_path / "policy").exists()
@@ -168,7 +168,7 @@ def test_paper_preset_trains_a_gridworld_through_the_cli(tmp_path, easy, monkeyp
 
 def test_paper_preset_trains_go1_push():
     pytest.importorskip("mujoco")
-    from limen.evaluate import evaluate_interface
+    from limen.training.evaluate import evaluate_interface
     from tasks import go1_push
 
     go1 = go1_push.make(max_steps=40)  # short episodes, as tests/test_mujoco.py

@@ -10,10 +10,10 @@ import sys
 from conftest import TINY
 from test_evolve import GOOD, SYNTAX, Scripted, _tiny_flags, start_until_recorded
 
-from limen.evolve import Evolution, Settings
-from limen.parallel import worker_envs
-from limen.sandbox import Worker
-from limen.store import RunStore
+from limen.evolution.evolve import Evolution, Settings
+from limen.evolution.parallel import worker_envs
+from limen.safety.sandbox import Worker
+from limen.evolution.store import RunStore
 
 
 def test_each_worker_gets_its_own_device_and_a_share_of_it():

@@ -5,8 +5,8 @@ import pytest
 
 from conftest import TINY
 
-from limen.evaluate import evaluate_interface
-from limen.program import Interface
+from limen.training.evaluate import evaluate_interface
+from limen.safety.program import Interface
 
 
 def test_outputs_per_seed_curves_and_cascade(easy):

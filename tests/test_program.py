@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from limen.evaluate import check, sample_transitions
-from limen.program import Interface, Rejected, combine, reward_node_count
+from limen.training.evaluate import check, sample_transitions
+from limen.safety.program import Interface, Rejected, combine, reward_node_count
 
 GOOD_REWARD = """
 import jax.numpy as jnp

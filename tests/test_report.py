@@ -9,8 +9,8 @@ from browser import open_page
 from conftest import TINY
 from test_evolve import SYNTAX, Scripted
 
-from limen.evolve import Evolution, Settings
-from limen.store import RunStore, load_run
+from limen.evolution.evolve import Evolution, Settings
+from limen.evolution.store import RunStore, load_run
 
 
 def test_report_of_a_tiny_run_opens_without_console_errors(tmp_path):
@@ -50,8 +50,8 @@ def test_report_refuses_a_directory_without_a_run(tmp_path):
 def test_report_flags_a_collapse_diffs_the_best_and_escapes_code(tmp_path):
     from test_hacking import COLLAPSE, STEADY
 
-    from limen.report import build
-    from limen.store import RunStore
+    from limen.report.page import build
+    from limen.evolution.store import RunStore
 
     store = RunStore(tmp_path / "run")
     store.create({"task": "gridworld-easy", "mutator": "scripted", "seed": 0})
@@ -85,7 +85,7 @@ def test_report_flags_a_collapse_diffs_the_best_and_escapes_code(tmp_path):
 
 
 def test_learning_curves_plot_the_error_beside_success_where_it_was_measured():
-    from limen import figures
+    from limen.report import figures
 
     curve = lambda n, err: {"steps": n, "eval_success": [0.0, 0.5],  # noqa: E731
                             "train_return": [1.0, 2.0], **err}

@@ -2,7 +2,7 @@
 the actions the `phi` node's policy publishes (φ and the NumPy policy from a sample
 bundle in bags/), in lockstep or at a control rate, field by field or one raw_frame
 message a step; the episode's outcome, actions and per-step observations equal the
-offline `limen.rollout` of the same policy, interface and seed, and the episode's bag
+offline `limen.robot.rollout` of the same policy, interface and seed, and the episode's bag
 re-scores with `limen score`."""
 
 import json
@@ -31,10 +31,10 @@ DOMAIN = 190 + os.getpid() % 20  # + up to 6 per test: Fast DDS takes ids up to 
                                                      ("go1-push-c0000", 3, 10.0, True)])
 def test_sim_phi_and_policy_close_the_loop_as_the_offline_rollout(ros_env, tmp_path, bundle, seed,
                                                                  rate, packed):
-    from limen.bags import read_bag
-    from limen.policy import load_policy
-    from limen.program import Interface
-    from limen.rollout import rollout
+    from limen.robot.bags import read_bag
+    from limen.robot.policy import load_policy
+    from limen.safety.program import Interface
+    from limen.robot.rollout import rollout
     from limen.task import load_task
 
     policy_dir = SAMPLES / bundle / "policy"

@@ -29,7 +29,7 @@ DOMAIN = 140 + os.getpid() % 50
 def test_evolve_and_sim_nodes_evolve_go1_and_the_bag_rescores(tmp_path, ros_env):
     from std_msgs.msg import Float32MultiArray
 
-    from limen.bags import read_bag
+    from limen.robot.bags import read_bag
 
     env = {**ros_env, "XLA_FLAGS": f"{CPU_XLA_FLAGS} {ros_env.get('XLA_FLAGS', '')}".strip()}
     nodes, bus = Nodes(env, DOMAIN, tmp_path), Bus(DOMAIN)

@@ -5,7 +5,7 @@ import time
 
 import pytest
 
-from limen.sandbox import Limits, Worker
+from limen.safety.sandbox import Limits, Worker
 
 
 @pytest.fixture(scope="module")
@@ -51,8 +51,8 @@ def test_worker_serves_again_after_every_failure(worker):
 
 
 def test_a_tasks_xla_flags_reach_its_worker_and_the_users_come_last(monkeypatch, tmp_path):
-    from limen.evolve import Evolution, Settings
-    from limen.store import RunStore
+    from limen.evolution.evolve import Evolution, Settings
+    from limen.evolution.store import RunStore
     from limen.task import load_task, worker_env
 
     task = load_task("gridworld-easy")
@@ -81,8 +81,8 @@ def test_a_warmup_runs_first_in_each_fresh_child_and_is_not_charged_to_the_job()
 
 
 def test_a_warmup_may_outlast_the_jobs_limit(monkeypatch):
-    import limen.sandbox
-    monkeypatch.setattr(limen.sandbox, "WARMUP_SECONDS", 3.0)
+    import limen.safety.sandbox
+    monkeypatch.setattr(limen.safety.sandbox, "WARMUP_SECONDS", 3.0)
     with Worker(Limits(seconds=1), warmup=("sandbox_jobs:nap", {"seconds": 2})) as w:
         out = w.run("sandbox_jobs:nap", {"seconds": 0})
         hang = w.run("sandbox_jobs:hang", {})

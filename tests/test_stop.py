@@ -10,9 +10,9 @@ import time
 import pytest
 
 from limen import stop
-from limen.evolve import Evolution, Settings
-from limen.sandbox import Limits, Worker
-from limen.store import RunStore
+from limen.evolution.evolve import Evolution, Settings
+from limen.safety.sandbox import Limits, Worker
+from limen.evolution.store import RunStore
 
 
 @pytest.fixture

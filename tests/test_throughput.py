@@ -10,9 +10,9 @@ import pytest
 import test_program
 from conftest import TINY
 
-from limen.evaluate import _transitions, check, sample_transitions
-from limen.ppo import compile_trainer, config_for, make_trainer
-from limen.program import Interface, Rejected, check_interface
+from limen.training.evaluate import _transitions, check, sample_transitions
+from limen.training.ppo import compile_trainer, config_for, make_trainer
+from limen.safety.program import Interface, Rejected, check_interface
 from limen.task import load_task, worker_env
 
 

@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from limen.isolation import _dead  # gone, or a zombie waiting for its reaper
-from limen.sandbox import Limits, Worker
+from limen.safety.isolation import _dead  # gone, or a zombie waiting for its reaper
+from limen.safety.sandbox import Limits, Worker
 
 REPO = Path(__file__).resolve().parents[1]
 SECRETS = {"ANTHROPIC_API_KEY": "sk-ant-parent-secret", "OPENAI_API_KEY": "sk-openai-secret",
@@ -143,7 +143,7 @@ def test_the_real_gridworld_job_trains_and_fills_the_compile_cache_inside_the_na
                   reward=easy.default_reward, budget={**TINY, "seeds": 1}, ppo={}, seed=0)
     with Worker(Limits(600, 4000), env=worker_env(easy, {"JAX_COMPILATION_CACHE_DIR": str(cache)})
                 ) as w:
-        out = w.run("limen.evolve:evaluate_job", kwargs)
+        out = w.run("limen.evolution.evolve:evaluate_job", kwargs)
         net = w.isolation["network"]
     assert out.ok and out.value["ok"], out.error or out.value.get("error")
     assert 0.0 <= out.value["fitness"] <= 1.0
@@ -155,7 +155,7 @@ def test_the_real_gridworld_job_trains_and_fills_the_compile_cache_inside_the_na
 REFUSED = """
 import os, sys
 sys.path.insert(0, sys.argv[1])
-from limen import isolation
+from limen.safety import isolation
 def refuse(flags):
     raise PermissionError(1, "Operation not permitted")
 isolation._unshare = refuse
@@ -178,7 +178,7 @@ def test_a_refused_namespace_is_reported_not_raised(euid):
 PROBE = """
 import os, sys, time
 sys.path.insert(0, sys.argv[1])
-from limen import isolation
+from limen.safety import isolation
 print(isolation.leave_network() or "isolated")
 print(isolation.cap_tasks(4, True))
 started = 0
@@ -212,7 +212,7 @@ def test_an_unprivileged_user_gets_the_namespaces_and_a_kernel_task_cap():
 DRIVER = """
 import sys
 sys.path[:0] = [{repo!r}, {tests!r}]
-from limen.sandbox import Limits, Worker
+from limen.safety.sandbox import Limits, Worker
 w = Worker(Limits(seconds=120, processes=10))
 w.run("sandbox_jobs:fork_sleepers", {{"n": 3}}, on_progress=lambda pid: print(pid, flush=True))
 """
@@ -221,7 +221,7 @@ w.run("sandbox_jobs:fork_sleepers", {{"n": 3}}, on_progress=lambda pid: print(pi
 def test_a_worker_and_its_jobs_processes_end_when_the_driver_is_killed():
     """SIGKILL leaves no cleanup to the driver: the worker must notice on its own, or it
     trains on to its time limit beside the resumed run's workers."""
-    from limen.isolation import descendants
+    from limen.safety.isolation import descendants
     code = DRIVER.format(repo=str(REPO), tests=str(REPO / "tests"))
     driver = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
     try:

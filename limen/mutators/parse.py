@@ -13,7 +13,7 @@ from __future__ import annotations
 import ast
 import re
 
-from limen.program import OBS_FN, REWARD_FN, Interface
+from limen.safety.program import OBS_FN, REWARD_FN, Interface
 
 FENCE = re.compile(r"```[ \t]*([A-Za-z0-9_+-]*)[^\n]*\n(.*?)(?:```|\Z)", re.S)
 CODE_LANGS = {"", "python", "py", "python3"}

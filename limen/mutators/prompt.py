@@ -13,8 +13,8 @@ from __future__ import annotations
 import string
 from pathlib import Path
 
-from limen.hacking import describe
-from limen.program import ALLOWED_IMPORTS, MAX_OBS_DIM
+from limen.training.hacking import describe
+from limen.safety.program import ALLOWED_IMPORTS, MAX_OBS_DIM
 
 BUILTIN = Path(__file__).resolve().parent.parent / "prompts"
 FILES = ("system.md", "mutate.md", "mode_joint.md", "mode_reward.md", "mode_obs.md", "iid.md")

@@ -1,7 +1,7 @@
 """``evolve``: the evolution loop as a node; sim nodes evaluate its candidates.
 
 The archive and run directory are those of ``limen evolve`` (same Evolution object);
-only the evaluation goes out over ROS, through ``limen.distributed``.
+only the evaluation goes out over ROS, through ``limen.evolution.distributed``.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ def trainer(task: str, ppo: str) -> tuple[dict, dict]:
         return overrides, {}
     if ppo == "ours":
         return {}, {}
-    from limen.ppo import preset_overrides
+    from limen.training.ppo import preset_overrides
     from limen.task import load_task
     return preset_overrides(load_task(task), ppo)
 
@@ -40,9 +40,9 @@ class Evolve(Node):
         import jax
         jax.config.update("jax_platforms", "cpu")  # this process only keeps records
 
-        from limen.distributed import Dispatcher, DistributedEvolution
-        from limen.evolve import Evolution, Settings
-        from limen.store import RunStore
+        from limen.evolution.distributed import Dispatcher, DistributedEvolution
+        from limen.evolution.evolve import Evolution, Settings
+        from limen.evolution.store import RunStore
 
         p = {name: self.declare_parameter(name, default).value for name, default in [
             ("task", "gridworld-easy"), ("iterations", 10), ("mutator", "offline"), ("seed", 0),

@@ -1,16 +1,16 @@
 """The ``sim`` node's external-control mode: it steps an episode on the actions a robot-side
 policy publishes, as a robot would move, instead of evaluating candidates.
 
-Each step's raw state goes out stamped (``limen.stamps``); the action for that stamp
+Each step's raw state goes out stamped (``limen.robot.stamps``); the action for that stamp
 (``phi``'s ``phi_action``, or any Float32MultiArray on ``action_topic``; an unstamped one
-counts for the current step) is applied with :class:`limen.rollout.Episode`, the same
-stepping :func:`limen.rollout.rollout` uses. ``rate`` > 0: once the first action has come, a step
+counts for the current step) is applied with :class:`limen.robot.rollout.Episode`, the same
+stepping :func:`limen.robot.rollout.rollout` uses. ``rate`` > 0: once the first action has come, a step
 every 1/rate s on the action that has arrived, else the previous one again (counted
 ``missed``; ``round_trip_ms``: how long actions took after their state went out, from
 step 1 on, as step 0 waits on discovery);
 ``rate`` 0: lockstep, each step waits for its action. A state not yet
 answered is re-sent every ``resend_s`` (discovery may lose the first).
-With ``raw_frame`` each state also goes out as one message (``limen.raw_frame``, for
+With ``raw_frame`` each state also goes out as one message (``limen.robot.raw_frame``, for
 ``phi -p input:=frame``). At the end: the final state, then the outcome on ``/limen/status/sim`` and, with
 ``out``, ``<out>/episode-<seed>.json`` and a bag of the episode (obs as φ published them,
 reward from ``interface`` if given, else 0).
@@ -46,8 +46,8 @@ class ExternalControl:
         import jax
         jax.config.update("jax_platforms", "cpu")
 
-        from limen.bags import Encoder, task_raw_fields, topic
-        from limen.rollout import Episode
+        from limen.robot.bags import Encoder, task_raw_fields, topic
+        from limen.robot.rollout import Episode
         from limen.task import load_task
 
         if not p["task"]:
@@ -56,10 +56,10 @@ class ExternalControl:
         self.task = task = load_task(p["task"])
         self.episode = Episode(task, p["seed"], p["steps"] or None)
         self.encoder = Encoder(task.name, task_raw_fields(task).keys())
-        self.frame = None  # raw_frame:=true: each state also as one message (limen.raw_frame)
+        self.frame = None  # raw_frame:=true: each state also as one message (limen.robot.raw_frame)
         if p["raw_frame"]:
-            from limen import raw_frame
-            from limen.phi import FrameLayout
+            from limen.robot import raw_frame
+            from limen.robot.phi import FrameLayout
             self.frame = (raw_frame, FrameLayout(task_raw_fields(task)), node.create_publisher(
                 Float64MultiArray, topic(task.name, raw_frame.TOPIC), STREAM_QOS))
         self.dt_ns = round(task.constants.get("CTRL_DT", 0.05) * 1e9)
@@ -87,7 +87,7 @@ class ExternalControl:
         return self.start_ns + t * self.dt_ns
 
     def _publish(self, raw: dict, stamp: int) -> None:
-        from limen.bags import Trajectory
+        from limen.robot.bags import Trajectory
 
         self.published.setdefault(stamp, time.monotonic())
         one = Trajectory({k: np.asarray(v)[None] for k, v in raw.items()},
@@ -103,7 +103,7 @@ class ExternalControl:
             pub.publish(module.encode(layout, raw, stamp))
 
     def _on_obs(self, data: bytes):
-        from limen import cdr_decode
+        from limen.robot import cdr_decode
 
         try:
             values, stamp = cdr_decode.multiarray(data, "f")
@@ -113,7 +113,7 @@ class ExternalControl:
             self.obs[stamp] = values.copy()
 
     def _on_action(self, data: bytes):
-        from limen import cdr_decode
+        from limen.robot import cdr_decode
 
         try:
             values, stamp = cdr_decode.multiarray(data, "f")
@@ -193,7 +193,7 @@ class ExternalControl:
 
     def _write(self, raw, action, metric) -> str:
         """The episode as a LIMEN bag: obs as φ published them (zeros where none came)."""
-        from limen.bags import Trajectory, write_bag
+        from limen.robot.bags import Trajectory, write_bag
 
         dim = len(next(iter(self.obs.values()))) if self.obs else 1
         obs = np.stack([self.obs.get(s, np.zeros(dim, np.float32)) for s in self.applied])
@@ -207,8 +207,8 @@ class ExternalControl:
     def _rewards(self, raw, action) -> np.ndarray:
         if not self.p["interface"]:
             return np.zeros(len(action), np.float32)
-        from limen.program import Interface
-        from limen.rollout import interface_functions
+        from limen.safety.program import Interface
+        from limen.robot.rollout import interface_functions
 
         _, reward = interface_functions(self.task, Interface.from_text(
             Path(self.p["interface"]).read_text()))

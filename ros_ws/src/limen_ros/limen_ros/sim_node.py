@@ -1,10 +1,10 @@
 """``sim``: claims candidates from ``evolve``, trains and scores them, returns results.
 
-Several sim nodes share the candidate stream (``limen.distributed.Claimant``), and one
+Several sim nodes share the candidate stream (``limen.evolution.distributed.Claimant``), and one
 node may hold several claimants (``workers``, or ``devices`` × ``workers_per_device``),
 each with its own sandboxed worker. Work runs in threads (into the worker processes) so
 the node keeps heartbeating. For a rollout job it also publishes the trajectory per step
-(raw arrays stamped with their step, ``limen.stamps``). With ``control:=external`` it
+(raw arrays stamped with their step, ``limen.robot.stamps``). With ``control:=external`` it
 claims nothing and instead steps one episode on the actions a robot-side policy
 publishes, at ``rate`` Hz or in lockstep (``external_control.py``).
 """
@@ -29,8 +29,8 @@ class Slot:
     candidates at once (several per GPU, as ``limen evolve --workers-per-device``)."""
 
     def __init__(self, name: str, env: dict):
-        from limen.distributed import Claimant
-        from limen.sandbox import Worker
+        from limen.evolution.distributed import Claimant
+        from limen.safety.sandbox import Worker
         from limen.task import worker_env
 
         self.claimant = Claimant(name)
@@ -44,7 +44,7 @@ class Sim(Node):
         import jax
         jax.config.update("jax_platforms", "cpu")  # training happens in the workers
 
-        from limen.parallel import worker_envs
+        from limen.evolution.parallel import worker_envs
 
         p = {name: self.declare_parameter(name, default).value for name, default in [
             ("task", ""), ("name", f"sim-{socket.gethostname()}-{os.getpid()}"),
@@ -116,7 +116,7 @@ class Sim(Node):
                 self._claim(slot, c.on_done(m))
 
     def _work(self, slot: Slot, job):
-        from limen import sim_jobs
+        from limen.robot import sim_jobs
 
         payload = job["payload"]
         try:
@@ -134,7 +134,7 @@ class Sim(Node):
         """Publish the rollout per step on its topics: the same CDR bytes as the bag."""
         import importlib
 
-        from limen.bags import Encoder
+        from limen.robot.bags import Encoder
 
         enc = Encoder(task, traj.raw.keys())
         for i in range(traj.steps):
@@ -159,7 +159,7 @@ class Sim(Node):
                 self._claim(slot, c.on_claim_lost())
 
     def _drain(self):
-        from limen.sim_jobs import describe
+        from limen.robot.sim_jobs import describe
 
         while not self.outbox.empty():
             slot, job, result = self.outbox.get()

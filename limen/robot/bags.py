@@ -13,10 +13,10 @@ and the reward (:class:`Trajectory`). Per step, on ``/limen/<task>/...`` (``-`` 
 Messages of one step are written in that order with the same timestamp
 (``start + t * dt``). A trajectory of T actions has T+1 raw states (the states acted
 in, then the final one): the last stamp carries only the raw fields. Bytes are CDR
-encoded by :mod:`limen.cdr`, byte for byte as ``rosbags`` encodes them (``rclpy``'s
+encoded by :mod:`limen.robot.cdr`, byte for byte as ``rosbags`` encodes them (``rclpy``'s
 ``serialize_message`` adds trailing bytes that other readers reject), and the same
 bytes are what a node publishes live, so a bag and the live stream agree (live raw
-arrays add one layout dim, their step stamp: :mod:`limen.stamps`). Bags are
+arrays add one layout dim, their step stamp: :mod:`limen.robot.stamps`). Bags are
 written by ``rosbags``; tests read them with the official ``mcap`` + ``mcap_ros2``.
 A bag's custom metadata names the candidate, task, success, steps and dt.
 """
@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from limen import cdr
+from limen.robot import cdr
 
 JOINT_FIELDS = ("qpos", "qvel")
 
@@ -105,7 +105,7 @@ class Encoder:
              stamped: bool = False) -> list[tuple[str, str, bytes]]:
         """Step ``i``'s messages; past the last action (the final state) only raw fields.
         ``stamped`` (live streams): raw arrays also carry the step stamp in their layout
-        (``limen.phi``), as JointState does in its header; bags have their log times."""
+        (``limen.robot.phi``), as JointState does in its header; bags have their log times."""
         out = []
         if "qpos" in traj.raw:
             qpos = np.asarray(traj.raw["qpos"][i]).reshape(-1)

@@ -7,7 +7,7 @@ Checking runs in stages, and every rejection names its stage and says what to ch
     syntax  -> policy -> load -> shape -> jit -> finite
 
 ``syntax`` and ``policy`` only read the source (safe anywhere). The later stages run
-it, so they belong in a sandboxed worker (see ``limen.sandbox``).
+it, so they belong in a sandboxed worker (see ``limen.safety.sandbox``).
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import builtins
 import math
 from dataclasses import dataclass, field
 
-from limen import module_refs
+from limen.safety import module_refs
 
 MAX_OBS_DIM = 512
 MAX_SOURCE_CHARS = 100_000
@@ -33,7 +33,7 @@ DENIED_NAMES = {
     "bytearray", "bytes", "os", "sys", "subprocess", "socket", "shutil", "pathlib", "builtins",
 }
 # Denied APIs (files, callbacks, devices, JAX's settings) are judged by what a name
-# refers to, in limen.module_refs: `jnp.save` is denied, a list's `.extend` is not.
+# refers to, in limen.safety.module_refs: `jnp.save` is denied, a list's `.extend` is not.
 DENIED_NODES = {
     ast.Global: "`global` statements", ast.Nonlocal: "`nonlocal` statements",
     ast.ClassDef: "class definitions", ast.AsyncFunctionDef: "async functions",

@@ -7,7 +7,7 @@ import json
 import time
 from pathlib import Path
 
-from limen.sandbox import Limits, Worker
+from limen.safety.sandbox import Limits, Worker
 
 EVALUATE_KEYS = ("task", "observation", "reward", "budget", "ppo", "seed")
 
@@ -17,9 +17,9 @@ def _limits(payload: dict) -> Limits:
 
 
 def evaluate(payload: dict, worker: Worker) -> dict:
-    """``limen.evolve:evaluate_job`` in the sandbox, exactly as ``Evolution`` runs it
+    """``limen.evolution.evolve:evaluate_job`` in the sandbox, exactly as ``Evolution`` runs it
     (with ``longer``, --fitness robust's archive, where the driver sent one)."""
-    from limen.evolve import run_job
+    from limen.evolution.evolve import run_job
 
     kwargs = {k: payload[k] for k in EVALUATE_KEYS}
     return run_job(worker, {**kwargs, "longer": payload.get("longer")}, _limits(payload))
@@ -28,14 +28,14 @@ def evaluate(payload: dict, worker: Worker) -> dict:
 def rollout_job(task: str, observation: str, reward: str, budget: dict, ppo: dict, seed: int,
                 policy_dir: str, progress=None) -> dict:
     """What the sandboxed worker runs for a rollout: train one seed (unless ``policy_dir``
-    already holds the candidate's policy), then one episode with :func:`limen.rollout.rollout`
+    already holds the candidate's policy), then one episode with :func:`limen.robot.rollout.rollout`
     (plain MuJoCo for the MuJoCo tasks, the jitted JAX step for gridworlds)."""
     import numpy as np
 
-    from limen.evolve import evaluate_job
-    from limen.policy import load_policy
-    from limen.program import Interface
-    from limen.rollout import rollout
+    from limen.evolution.evolve import evaluate_job
+    from limen.robot.policy import load_policy
+    from limen.safety.program import Interface
+    from limen.robot.rollout import rollout
     from limen.task import load_task
 
     say = progress or (lambda **kw: None)
@@ -59,13 +59,13 @@ def rollout(payload: dict, worker: Worker, out_dir: str | None = None, on_step=N
     """Roll out the candidate's trained policy (training it first if the run did not keep
     it), write the episode as a bag under ``<run_dir>/bags/<candidate>-<n>``, and hand it to
     ``on_step`` to publish. The policy stays in ``<run_dir>/policies/<candidate>/``."""
-    from limen.bags import Trajectory, write_bag
+    from limen.robot.bags import Trajectory, write_bag
 
     root = Path(out_dir or payload["run_dir"])
     cid = payload["id"]
     policy_dir = root / "policies" / cid
     args = {k: payload[k] for k in EVALUATE_KEYS}
-    out = worker.run("limen.sim_jobs:rollout_job", {**args, "policy_dir": str(policy_dir)},
+    out = worker.run("limen.robot.sim_jobs:rollout_job", {**args, "policy_dir": str(policy_dir)},
                      limits=_limits(payload))
     if not out.ok:
         return {"ok": False, "error": out.error, "failure": out.kind}

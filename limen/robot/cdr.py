@@ -15,7 +15,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from limen.stamps import STAMP_PREFIX, stamp_label
+from limen.robot.stamps import STAMP_PREFIX, stamp_label
 
 HEADER = b"\x00\x01\x00\x00"  # CDR, little-endian, no options
 _U32, _I32U32, _F32 = struct.Struct("<I"), struct.Struct("<iI"), struct.Struct("<f")
@@ -81,7 +81,7 @@ def _multiarray_prefix(label: str, shape: tuple, itemsize: int, stamped: bool) -
 
 def multiarray(label: str, a: np.ndarray, dtype, stamp_ns: int | None = None) -> bytes:
     """``std_msgs/*MultiArray`` of ``a`` cast to ``dtype`` (float64, float32 or int32);
-    with ``stamp_ns`` the layout ends with the step stamp's dim (``limen.phi``)."""
+    with ``stamp_ns`` the layout ends with the step stamp's dim (``limen.robot.phi``)."""
     a = np.asarray(a, np.dtype(dtype).newbyteorder("<"))  # tobytes() is row-major
     if stamp_ns is None:
         return _multiarray_prefix(label, a.shape, a.itemsize, False) + a.tobytes()

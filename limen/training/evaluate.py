@@ -15,8 +15,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from limen.ppo import PPOConfig, compile_trainer, config_for, make_trainer, prefix_checkpoint
-from limen.program import Interface, Rejected, check_interface, run_checks, trace_interface
+from limen.training.ppo import PPOConfig, compile_trainer, config_for, make_trainer, prefix_checkpoint
+from limen.safety.program import Interface, Rejected, check_interface, run_checks, trace_interface
 from limen.task import Budget, Task, gate_passes
 
 
@@ -81,7 +81,7 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
     ``ok: False``, its ``stage``, ``error`` and ``failure`` (``"rejected"`` by a check,
     ``"error"`` in compile or training); this function does not raise for them.
     ``cfg`` defaults to the task's PPO settings. With ``policy_dir``, the trained policy
-    of the best seed is saved there (:mod:`limen.policy`) and ``out["policy"]`` names it.
+    of the best seed is saved there (:mod:`limen.robot.policy`) and ``out["policy"]`` names it.
     ``progress(stage=..., chunk=..., chunks=...)`` hears each stage and chunk as it starts,
     and each finished chunk again with ``point`` (steps, per-seed success, episode length
     and, where the task has one, error; seconds of training): a run stopped part-way has
@@ -247,8 +247,8 @@ def save_best_policy(directory, task: Task, interface: Interface, checked, runne
     """Save the parameters of the seed with the best final success, and the interface."""
     from dataclasses import asdict
 
-    from limen.policy import save_policy
-    from limen.program import exported
+    from limen.robot.policy import save_policy
+    from limen.safety.program import exported
 
     best = int(np.argmax(out["per_seed"])) if out["per_seed"] else 0
     pick = lambda tree: jax.tree.map(lambda x: np.asarray(x[best]), tree)  # noqa: E731

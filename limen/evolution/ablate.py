@@ -1,7 +1,7 @@
 """``limen ablate``: the paper's configurations with one budget and one mutator.
 
 Each configuration is an ordinary run directory under the ablation folder, run by the
-same :class:`limen.evolve.Evolution` as ``limen evolve`` (so each resumes like it):
+same :class:`limen.evolution.evolve.Evolution` as ``limen evolve`` (so each resumes like it):
 
     default   the task's default interface only (iteration 0)
     reward    R evolves, φ stays the default            (--evolve reward)
@@ -25,8 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from limen.evolve import Evolution, Settings
-from limen.store import RunStore, atomic_write
+from limen.evolution.evolve import Evolution, Settings
+from limen.evolution.store import RunStore, atomic_write
 
 CONFIGS = ("default", "reward", "obs", "joint", "iid")
 FRESH_SEEDS = 1000  # re-training uses key(seed + this), as `limen eval --longer`
@@ -145,7 +145,7 @@ class Ablation:
                 "error": None if res.get("ok") or not res else res.get("error")}
 
     def write_table(self, rows: list[dict]) -> dict:
-        from limen import figures
+        from limen.report import figures
 
         data = {"task": self.base.task, "mutator": self.base.mutator,
                 "iterations": self.base.iterations, "iid_n": self.iid_n,

@@ -16,13 +16,13 @@ import traceback
 from dataclasses import asdict, dataclass, field
 
 from limen import stop
-from limen.archive import Archive
-from limen.hacking import annotate
+from limen.evolution.archive import Archive
+from limen.training.hacking import annotate
 from limen.mutators import MutationContext, MutationError, make_mutator
-from limen.program import (Interface, Rejected, check_static, combine, exported,
+from limen.safety.program import (Interface, Rejected, check_static, combine, exported,
                            reward_node_count)
-from limen.sandbox import Limits, Worker
-from limen.store import RunStore
+from limen.safety.sandbox import Limits, Worker
+from limen.evolution.store import RunStore
 from limen.task import load_task, worker_env
 
 
@@ -61,8 +61,8 @@ def evaluate_job(task: str, observation: str, reward: str, budget: dict, ppo: di
                  progress=None, policy_dir: str | None = None, longer: dict | None = None) -> dict:
     """What the sandboxed worker runs for one candidate. ``longer`` (--fitness robust):
     ``factor``, the archive as plain data (``Evolution._longer``) and ``seconds``."""
-    from limen.evaluate import evaluate_interface
-    from limen.ppo import config_for
+    from limen.training.evaluate import evaluate_interface
+    from limen.training.ppo import config_for
 
     t = load_task(task)
     cfg = config_for(t, **ppo)
@@ -77,7 +77,7 @@ def _go_on(budget, cfg, factor: float, obs_edges: list, reward_edges: list, cell
     """``evaluate_interface``'s ``go_on`` for a candidate that would enter the archive,
     where the learning rate is constant: the 2x training goes on from the 1x one, in the
     same job, with no second compile and no second 1x. None where it anneals."""
-    from limen.ppo import plan, prefix_checkpoint
+    from limen.training.ppo import plan, prefix_checkpoint
 
     c = prefix_checkpoint(budget, budget.longer(factor), cfg)
     if c is None:
@@ -100,7 +100,7 @@ def run_job(worker: Worker, kwargs: dict, limits: Limits | None = None,
         elif on_progress is not None:
             on_progress(**m)
 
-    out = worker.run("limen.evolve:evaluate_job", kwargs, on_progress=heard, limits=limits)
+    out = worker.run("limen.evolution.evolve:evaluate_job", kwargs, on_progress=heard, limits=limits)
     if not out.ok and trained:
         return {**trained, "continued": {"ok": False, "error": out.error}}
     result = out.value if out.ok else {
@@ -166,7 +166,7 @@ class Evolution:
     def new_worker(self, env: dict | None = None) -> Worker:
         """A sandboxed worker with the run's limits and the task's environment (+ ``env``)."""
         return Worker(Limits(self.s.seconds, self.s.memory_mb), env=worker_env(self.task, env),
-                      warmup=("limen.evaluate:warm_job", {"task": self.s.task}))
+                      warmup=("limen.training.evaluate:warm_job", {"task": self.s.task}))
 
     def workers_per_device(self) -> int:
         """Workers per GPU: the run's setting, else the task's measured default, at most
@@ -412,7 +412,7 @@ class Evolution:
 
     def run(self) -> dict | None:
         if self.s.devices or self.s.workers > 1:
-            from limen.parallel import run_parallel
+            from limen.evolution.parallel import run_parallel
             return run_parallel(self)
         todo = self.resume()
         try:

@@ -12,8 +12,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
-from limen.display import _edges_labels  # noqa: E402
-from limen.hacking import _mean  # noqa: E402
+from limen.report.display import _edges_labels  # noqa: E402
+from limen.training.hacking import _mean  # noqa: E402
 
 FAIL_MARKERS = {"mutate": "X", "syntax": "x", "policy": "P", "load": "v", "shape": "^",
                 "jit": "<", "finite": ">", "compile": "D", "sandbox": "s"}

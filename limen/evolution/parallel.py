@@ -5,7 +5,7 @@ several CPU workers.
 The loop is the one several ROS ``sim`` nodes give (asynchronous MAP-Elites): whenever a
 worker is free, a candidate is proposed from the archive as it stands and sent to it;
 results are stored and inserted in the order they finish, by the same
-:class:`limen.evolve.Evolution` as ``limen evolve``, so run directory, resume and stop
+:class:`limen.evolution.evolve.Evolution` as ``limen evolve``, so run directory, resume and stop
 rules are unchanged. Only the worker threads wait on training; proposing, storing and
 inserting stay on the calling thread. Parallel runs are not replayable candidate for
 candidate: which parents exist when a candidate is proposed depends on timing.

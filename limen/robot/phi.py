@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from limen.bags import task_raw_fields
+from limen.robot.bags import task_raw_fields
 
 
 def _hook(task, name: str):
@@ -26,7 +26,7 @@ def load_interface(path, task):
     .py exported by a run, checked and loaded the way candidates are."""
     import jax
 
-    from limen.program import REWARD_FN, Interface, check_static, load_function
+    from limen.safety.program import REWARD_FN, Interface, check_static, load_function
 
     text = Path(path).read_text()
     check_static(Interface.from_text(text))
@@ -42,7 +42,7 @@ def load_interface(path, task):
 def _observation_fn(text: str, task):
     import jax.numpy as jnp
 
-    from limen.program import OBS_FN, load_function
+    from limen.safety.program import OBS_FN, load_function
 
     fn = load_function(text, "observation", OBS_FN, task.constants)
     return lambda state: jnp.asarray(fn(state), jnp.float32).reshape(-1)
@@ -90,7 +90,7 @@ class FramePhi:
     def __init__(self, path, task, layout: FrameLayout | None = None):
         import jax
 
-        from limen.program import Interface, check_static
+        from limen.safety.program import Interface, check_static
 
         text = Path(path).read_text()
         check_static(Interface.from_text(text))
@@ -209,7 +209,7 @@ class FrameAssembler:
         return Frame(self.layout, p.buffers, stamp), why
 
     def add_frame(self, buffers, stamp: int):
-        """A whole frame that came as one message (``limen.raw_frame``), held to the same
+        """A whole frame that came as one message (``limen.robot.raw_frame``), held to the same
         order as assembled ones. Returns (Frame or None, why it was dropped or None)."""
         if self.late(stamp):
             return None, f"raw_frame: late (stamp {stamp}, last frame {self.last_stamp})"
@@ -254,7 +254,7 @@ def score(bag, interface_path, task_name: str | None = None) -> dict:
     """Recompute φ, R and success from a bag's recorded raw state."""
     import jax
 
-    from limen.bags import read_bag
+    from limen.robot.bags import read_bag
     from limen.task import load_task
 
     traj = read_bag(bag)

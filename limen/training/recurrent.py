@@ -104,7 +104,7 @@ def replay_sequence(params, h0, inputs, starts, reset: bool):
 
 
 def make_recurrent_trainer(task: Task, observe, reward, obs_dim: int, budget: Budget, cfg):
-    from limen.ppo import (_finite, _tree_where, assemble, episode_step,  # shared parts
+    from limen.training.ppo import (_finite, _tree_where, assemble, episode_step,  # shared parts
                            error_of, gae, plan)
 
     if not task.discrete:

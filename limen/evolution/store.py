@@ -114,8 +114,8 @@ class RunStore:
 def load_run(path: str | Path) -> dict:
     """A run's settings, its records (hacking annotated where older runs lack it), its
     archive and best elite: what ``limen show`` and ``limen report`` read."""
-    from limen.archive import Archive
-    from limen.hacking import annotate
+    from limen.evolution.archive import Archive
+    from limen.training.hacking import annotate
 
     store = RunStore(path)
     if not store.exists():

@@ -13,9 +13,9 @@ import html
 import json
 from pathlib import Path
 
-from limen import figures
-from limen.hacking import describe
-from limen.store import load_run
+from limen.report import figures
+from limen.training.hacking import describe
+from limen.evolution.store import load_run
 
 CHECK_FIGURES = """<script>
 window.addEventListener("load", () => {
@@ -190,7 +190,7 @@ def build(paths: list[str | Path]) -> str:
 
 
 def write_report(paths: list[str | Path], out: str | Path) -> Path:
-    from limen.store import atomic_write
+    from limen.evolution.store import atomic_write
 
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)

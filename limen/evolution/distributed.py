@@ -31,7 +31,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
-from limen.hacking import annotate
+from limen.training.hacking import annotate
 
 
 @dataclass
@@ -206,7 +206,7 @@ class Claimant:
 
 
 class DistributedEvolution:
-    """Drives :class:`limen.evolve.Evolution` through a :class:`Dispatcher`.
+    """Drives :class:`limen.evolution.evolve.Evolution` through a :class:`Dispatcher`.
 
     Candidates are proposed by the same ``Evolution.propose`` and finished by the same
     ``Evolution._finish`` as in ``limen evolve``, so the run directory and archive are

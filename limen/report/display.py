@@ -8,8 +8,8 @@ from rich.console import Console
 from rich.live import Live
 from rich.table import Table
 
-from limen.archive import OBS_DIM_EDGES, REWARD_NODE_EDGES, Archive
-from limen.hacking import _mean, describe
+from limen.evolution.archive import OBS_DIM_EDGES, REWARD_NODE_EDGES, Archive
+from limen.training.hacking import _mean, describe
 
 
 def _fmt(x, spec=".3f"):

@@ -6,7 +6,7 @@ its resident memory, elapsed time and process count from the parent, and kills i
 runs out of memory, forks too much, segfaults or raises comes back as an
 :class:`Outcome` with ``ok=False``; the caller goes on. The next job starts a fresh child.
 
-The child starts clean (:mod:`limen.isolation`): an allowlisted environment (never a
+The child starts clean (:mod:`limen.safety.isolation`): an allowlisted environment (never a
 key, token, password or proxy), no file descriptors but its socket and its log, and a
 network namespace of its own where the kernel allows one (``Worker.isolation`` says).
 """
@@ -28,9 +28,11 @@ from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from typing import Any, Callable, NamedTuple
 
-from limen import isolation, stop
+from limen.safety import isolation
 
 
+
+from limen import stop
 class Limits(NamedTuple):
     seconds: float = 900.0
     memory_mb: int = 8192
@@ -56,7 +58,7 @@ _BOOT = ("import sys\n"
          "conn = Connection(int(sys.argv[1]))\n"
          "setup = conn.recv()\n"
          "sys.path[:] = setup['sys_path']\n"
-         "from limen.sandbox import _child_main\n"
+         "from limen.safety.sandbox import _child_main\n"
          "_child_main(conn, setup)\n")
 
 

@@ -55,7 +55,7 @@ class PPOConfig:
     seed_batching: str = "auto"
     # Fields a trainer preset (``--ppo paper``) sets; the defaults are this trainer's own.
     preset: str = ""  # a label: which preset these settings came from
-    network: str = "mlp"  # mlp, or gru (limen.recurrent: the reference's recurrent net)
+    network: str = "mlp"  # mlp, or gru (limen.training.recurrent: the reference's recurrent net)
     encoder_hidden: tuple = (256, 256)  # gru: ReLU MLP before the GRU
     gru_hidden: int = 512
     action_embed: int = 16  # gru: size of the previous action's embedding
@@ -326,7 +326,7 @@ def make_trainer(task: Task, observe, reward, obs_dim: int, budget: Budget,
                  cfg: PPOConfig = PPOConfig()) -> Trainer:
     _check_config(task, cfg)
     if cfg.network == "gru":
-        from limen.recurrent import make_recurrent_trainer
+        from limen.training.recurrent import make_recurrent_trainer
         return make_recurrent_trainer(task, observe, reward, obs_dim, budget, cfg)
     continuous = not task.discrete
     E, T, K = budget.num_envs, budget.num_steps, cfg.rollouts_per_update

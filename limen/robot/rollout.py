@@ -4,7 +4,7 @@ For MuJoCo tasks the physics is the task's native simulator (``task.native()``:
 ``mujoco.mj_step``, float64); for JAX-only tasks (the gridworlds) it is the task's
 own ``step``, jitted, one call per step. Either way φ and R are the interface
 programs, jitted once and called on the state rebuilt from each step's raw record
-(``task.state_from_raw``), and the policy is the NumPy one of :mod:`limen.policy`.
+(``task.state_from_raw``), and the policy is the NumPy one of :mod:`limen.robot.policy`.
 The episode's randomness (push plan, target trajectory, grid layout) comes from the
 JAX task's ``reset`` for the same seed.
 """
@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from limen.program import OBS_FN, REWARD_FN, Interface, load_function
+from limen.safety.program import OBS_FN, REWARD_FN, Interface, load_function
 
 
 @dataclass

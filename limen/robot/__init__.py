@@ -1,0 +1,1 @@
+"""(module map: see limen/__init__.py)"""
