@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # One device call of an evolution that grows over several calls (a call lasts at most
 # 10 minutes, a session has 30). It resumes PREVIOUS (a run archive an earlier call
-# returned, or a results folder such as bench/runs/TASK), runs `limen evolve --resume`
+# returned, or a results folder such as results/runs/TASK), runs `limen evolve --resume`
 # until ITERATIONS are done or SECONDS pass (then SIGINT: finished candidates are kept,
 # the one in training trains again next call, from its proposal kept in pending/), and
 # packs the run directory into ONE file,

@@ -1,12 +1,12 @@
 #!/usr/bin/env bash
 # One device call of the gridworld results (issues 12 and 14), resumable across calls:
-#  1. grows the gridworld-hard evolution (bench/runs/gridworld-hard, 30 iterations, K workers
+#  1. grows the gridworld-hard evolution (results/runs/gridworld-hard, 30 iterations, K workers
 #     on GPU 0) for HARD_S seconds;
 #  2. re-trains its best on 5 fresh seeds at 1x and 2x the full budget (`limen eval`);
-#  3. runs or resumes the gridworld-medium ablation (bench/runs/ablate-gridworld-medium, 10
+#  3. runs or resumes the gridworld-medium ablation (results/runs/ablate-gridworld-medium, 10
 #     iterations per configuration) for ABLATE_S seconds.
 # Everything comes back in OUT: run-gridworld-hard.tgz, hard_retrain_{1x,2x}.json,
-# ablate-gridworld-medium.tgz and the logs. Unpack them into bench/runs/ for the next call.
+# ablate-gridworld-medium.tgz and the logs. Unpack them into results/runs/ for the next call.
 #
 #   bash bench/device_gridworld_runs.sh OUT [HARD_S] [ABLATE_S] [RETRAIN_S]
 # ABLATE_S 0 skips the ablation; RETRAIN_S (150) limits each re-training.
@@ -16,7 +16,7 @@ mkdir -p "$out"
 . bench/device_setup.sh > "$out/setup.log" 2>&1 || { cat "$out/setup.log"; exit 1; }
 log() { grep --line-buffered -v -i warning | tee -a "$out/$1"; }
 
-prev=bench/runs/gridworld-hard
+prev=results/runs/gridworld-hard
 [ -f "$prev/run.json" ] || prev=-
 bash bench/device_evolve_resume.sh "$out" gridworld-hard 30 "$hard_s" "$prev" --devices 0
 
@@ -34,8 +34,8 @@ fi
 [ "$ablate_s" -gt 0 ] || { ls -la "$out"; exit 0; }
 abl=/tmp/ablate-gridworld-medium
 rm -rf "$abl"
-if [ -f bench/runs/ablate-gridworld-medium/ablation-settings.json ]; then
-  cp -r bench/runs/ablate-gridworld-medium "$abl"
+if [ -f results/runs/ablate-gridworld-medium/ablation-settings.json ]; then
+  cp -r results/runs/ablate-gridworld-medium "$abl"
   args=(--resume)
 else
   args=(--task gridworld-medium --iterations 10 --devices 0)

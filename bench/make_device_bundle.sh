@@ -1,13 +1,16 @@
 #!/usr/bin/env bash
 # Builds .mjdev/, what the device machine needs for bench/device_mujoco.sh: it has JAX
-# but not MuJoCo, and no network. Run from the repository root with the [mujoco] extra
-# installed here; then carry ".mjdev" and run, there:
+# but not MuJoCo, and no network. The bundle holds the code, the runs that grow over calls
+# (results/runs/, for bench/device_evolve_resume.sh), the wheels and the scene assets.
+# Run from the repository root with the [mujoco] extra installed here; then carry ".mjdev"
+# and run, there:
 #   cd .mjdev && timeout 320 bash bench/device_mujoco.sh $OUT go1-push --seeds 1 --rollout
 set -euo pipefail
 out=.mjdev
 py=${PYTHON:-python3}
 rm -rf "$out" && mkdir -p "$out/whl" "$out/assets/menagerie" "$out/assets/playground"
 cp -r limen tasks bench "$out/"
+mkdir -p "$out/results" && cp -r results/runs "$out/results/"  # not the other results
 # py3.12 wheels for the device (the carry limit is 64 MiB in all)
 $py -m pip download -q --no-deps --python-version 3.12 --only-binary=:all: \
   --platform manylinux_2_28_x86_64 -d "$out/whl" mujoco==4.0.1 mujoco-core==4.0.1 \
@@ -16,7 +19,7 @@ $py -m pip download -q --no-deps --python-version 3.12 --only-binary=:all: \
 $py - "$out/assets" <<'PY'
 import shutil, sys
 from pathlib import Path
-from tasks._mujoco import menagerie_dir, playground_dir
+from limen_tasks._mujoco import menagerie_dir, playground_dir
 dst = Path(sys.argv[1])
 for robot in ("unitree_go1", "franka_emika_panda"):
     src = menagerie_dir(robot)

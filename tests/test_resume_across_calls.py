@@ -51,7 +51,7 @@ def test_pack_unpack_resume_repeats_and_loses_nothing(tmp_path):
     second, _, _ = records(out2 / f"run-{TASK}.tgz")
     assert second[:1] == first and len(second) <= 2
 
-    # The archive unpacked into a results folder (as committed under bench/runs/), resumed.
+    # The archive unpacked into a results folder (as committed under results/runs/), resumed.
     folder = tmp_path / "results" / TASK
     folder.mkdir(parents=True)
     with tarfile.open(out2 / f"run-{TASK}.tgz") as tar:
