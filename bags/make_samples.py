@@ -22,7 +22,9 @@ def main(names):
     from limen.safety.sandbox import Limits, Worker
     from limen.robot.sim_jobs import rollout
     from limen.task import load_task
+    from limen.training import cpu_linalg
 
+    cpu_linalg.install()  # before this process's JAX work (limen/training/cpu_linalg.py)
     for name in names or SAMPLES:
         task = load_task(name)
         out = HERE / f"{name}-c0000"

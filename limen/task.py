@@ -2,7 +2,9 @@
 
 A task is a module under ``tasks/`` (or any .py file) that defines ``TASK``, an
 object with the attributes of :class:`Task`. The core never imports a task by
-name: adding a task is adding a file.
+name: adding a task is adding a file. ``tasks/`` installs as the package
+``limen_tasks`` (a task file imports another as ``from limen_tasks.gridworld_easy
+import TASK``); a checkout run without installing gets the same name (:func:`task_package`).
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ import importlib
 import importlib.util
 import os
 import pkgutil
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, NamedTuple
@@ -147,12 +150,35 @@ def worker_env(task: Task | None, env: dict | None = None) -> dict:
     return env
 
 
-def _task_modules():
-    import tasks as pkg
+# What pyproject.toml installs tasks/ as: a top-level "tasks" would be any project's.
+TASK_PACKAGE = "limen_tasks"
+_CHECKOUT_TASKS = Path(__file__).resolve().parent.parent / "tasks"
 
-    for info in pkgutil.iter_modules(pkg.__path__):
+
+def task_package():
+    """The package of task files: the installed one, else (a checkout on PYTHONPATH, as the
+    device scripts run it) the checkout's ``tasks/``, imported under the installed name."""
+    try:
+        return importlib.import_module(TASK_PACKAGE)
+    except ModuleNotFoundError as e:
+        if e.name != TASK_PACKAGE or not (_CHECKOUT_TASKS / "__init__.py").is_file():
+            raise
+    return _import_folder(TASK_PACKAGE, _CHECKOUT_TASKS)
+
+
+def _import_folder(name: str, folder: Path):
+    spec = importlib.util.spec_from_file_location(name, folder / "__init__.py",
+                                                  submodule_search_locations=[str(folder)])
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # registered first, as import does: its modules import it by name
+    spec.loader.exec_module(module)
+    return module
+
+
+def _task_modules():
+    for info in pkgutil.iter_modules(task_package().__path__):
         if not info.name.startswith("_"):
-            yield f"tasks.{info.name}"
+            yield f"{TASK_PACKAGE}.{info.name}"
 
 
 def list_tasks() -> dict[str, str]:
@@ -174,10 +200,9 @@ _FILE_TASKS: dict[tuple, Task] = {}  # (path, mtime, size) -> the task that file
 
 
 def load_task(name: str) -> Task:
-    """A task by its name (``gridworld-easy``) or by a path to its .py file."""
-    from limen.training import cpu_linalg
-
-    cpu_linalg.install()  # any task's batched factorisations would otherwise hang a small CPU
+    """A task by its name (``gridworld-easy``) or by a path to its .py file. JAX is left as
+    it is: where a process installs its CPU lowerings, see ``limen.training.cpu_linalg``."""
+    task_package()  # a task file may import the shipped ones (from limen_tasks... import)
     if name.endswith(".py"):
         path = Path(name)
         if not path.is_file():
@@ -192,7 +217,7 @@ def load_task(name: str) -> Task:
                 raise ValueError(f"{name} defines no TASK")
             _FILE_TASKS[key] = module.TASK
         return _FILE_TASKS[key]
-    guess = "tasks." + name.replace("-", "_")
+    guess = f"{TASK_PACKAGE}." + name.replace("-", "_")
     try:
         task = getattr(importlib.import_module(guess), "TASK", None)
         if task is not None and task.name == name:

@@ -31,10 +31,6 @@ def require_mujoco():
         from mujoco import mjx
     except ImportError as e:
         raise ImportError(f"the MuJoCo tasks need {INSTALL_HINT}; missing: {e.name}") from e
-    from limen.training import cpu_linalg
-
-    cpu_linalg.install()  # MJX's factorisations would otherwise hang XLA's CPU pool (also
-    # installed by limen.task.load_task; this covers a task module imported directly)
     return mujoco, mjx
 
 

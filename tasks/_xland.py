@@ -211,16 +211,18 @@ def xland_task(*, name, description, env_id, goal, rules, init_tiles, max_steps,
         max_steps=max_steps,
         budget=budget,
         constants=constants,
-        offline=offline,
+        # The gene library (limen/mutators/xland_genes.py) writes objects as ids: the
+        # family's tables travel with the hints, so the core never imports this module.
+        offline={**offline, "tile_ids": TILE_IDS, "color_ids": COLOR_IDS},
         family="xland",
         simulator=(env, params),
         presets={"paper": {"ppo": PAPER_PPO, "budget": paper_budget(budget)}},
         # Compile is most of a candidate's cost here: on an H100 these cut a fresh
-        # worker's compile 17.6 -> 11.7 s at the same run time (bench/RESULTS.md).
+        # worker's compile 17.6 -> 11.7 s at the same run time (results/README.md).
         xla_flags="--xla_gpu_autotune_level=0 --xla_gpu_enable_triton_gemm=false",
         # Candidates train in under a second and compile for ~11 s on the CPU beside the
         # GPU: several workers per GPU keep it busy. 8 on an H100 with 16 cores: 31
-        # candidates in 101 s, against 130 s with 4 on an H200 (bench/RESULTS.md).
+        # candidates in 101 s, against 130 s with 4 on an H200 (results/README.md).
         workers_per_device=8,
     )
     _add_raw_hooks(task, height, width)

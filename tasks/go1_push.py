@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from tasks import _mujoco as mj
+from limen_tasks import _mujoco as mj
 
 TASK_NAME = "go1-push"
 CTRL_DT, SIM_DT = 0.02, 0.004
@@ -338,8 +338,8 @@ def make(max_steps: int = MAX_STEPS, budget=None):
         # Reference (configs/go1_push_recovery.yaml): 4096 envs, cascade 6 M, full 30 M steps,
         # 3 seeds, cascade threshold 0.01; unroll 20, 32 minibatches, 4 epochs. Our gate is
         # later and reads episode length: under our trainer every candidate of the first
-        # ungated run (bench/runs/go1-push) had success 0 at 6 M, the best (0.885 at 30 M)
-        # included, and at 12 M they all survived >= 158 of 500 steps (bench/RESULTS.md).
+        # ungated run (results/runs/go1-push) had success 0 at 6 M, the best (0.885 at 30 M)
+        # included, and at 12 M they all survived >= 158 of 500 steps (results/README.md).
         budget=budget or Budget(cascade_steps=12_000_000, full_steps=30_000_000,
                                 cascade_metric="eval_length", cascade_threshold=130.0,
                                 seeds=3, num_envs=4096, num_steps=20,

@@ -3,7 +3,7 @@
 from xminigrid.core.goals import AgentHoldGoal
 
 from limen.task import Budget
-from tasks._xland import tile, xland_task
+from limen_tasks._xland import tile, xland_task
 
 TASK = xland_task(
     name="gridworld-easy",

@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from tasks import _mujoco as mj
+from limen_tasks import _mujoco as mj
 
 TASK_NAME = "panda-track"
 CTRL_DT, SIM_DT = 0.02, 0.005

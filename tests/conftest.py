@@ -15,6 +15,12 @@ if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
     os.environ["JAX_COMPILATION_CACHE_DIR"] = tempfile.mkdtemp(prefix="limen-xla-")
     atexit.register(shutil.rmtree, os.environ["JAX_COMPILATION_CACHE_DIR"], True)
 
+from limen.training import cpu_linalg  # noqa: E402
+
+# Tests train in this process too: it installs the CPU lowerings, as every entry point
+# that runs JAX does (limen/training/cpu_linalg.py says where).
+cpu_linalg.install()
+
 
 @pytest.fixture(scope="session")
 def easy():

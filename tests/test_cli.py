@@ -66,7 +66,7 @@ def test_tasks_lists_the_three_gridworlds():
 
 def test_a_task_file_outside_the_package_is_a_task(tmp_path):
     f = tmp_path / "my_task.py"
-    f.write_text("from tasks.gridworld_easy import TASK as _easy\n"
+    f.write_text("from limen_tasks.gridworld_easy import TASK as _easy\n"
                  "import dataclasses\nTASK = dataclasses.replace(_easy, name='my-task')\n")
     r = limen("eval", "--task", str(f), "--interface", str(tmp_path / "missing.py"))
     assert r.returncode == 2 and "interface file not found" in r.stderr
@@ -94,3 +94,13 @@ def test_json_stdout_holds_the_json_alone():
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["match"] is True and r.stdout.count("\n") == 1
     assert "a library's notice" in r.stderr and "a child process notice" in r.stderr
+
+
+def test_evolve_says_what_is_wrong_with_a_resumed_runs_settings(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "run.json").write_text(json.dumps({"task": "gridworld-easy", "evolve": "both"}))
+    r = limen("evolve", "--out", str(run), "--resume")
+    assert r.returncode == 2
+    assert "error: unknown evolve mode 'both': joint, reward or obs" in r.stdout + r.stderr
+    assert not (run / "candidates.jsonl").exists()

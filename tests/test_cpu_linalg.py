@@ -1,13 +1,14 @@
 """The CPU Cholesky that MuJoCo tasks use (limen/training/cpu_linalg.py): same factors and
 failure rule as JAX's LAPACK lowering, no LAPACK call left in a batched factorisation,
-and the cases it leaves to JAX."""
+the cases it leaves to JAX, and where it is installed: by the entry points that run a
+task (the sandboxed worker's jobs, the command line), never by loading one."""
 
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
+import pytest
 
 import jax
 import jax.numpy as jnp
@@ -87,19 +88,90 @@ def test_row_by_row_solve_matches_scipy_in_every_form():
                 np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-5, err_msg=str(kw))
 
 
-def test_loading_any_task_file_installs_the_lowering(tmp_path):
-    # A user's task outside the MuJoCo family gets the same protection: load_task installs it.
-    task = tmp_path / "my_task.py"
-    task.write_text("TASK = object()\n")
-    code = (
-        "import jax, jax.numpy as jnp\n"
-        "from limen.task import load_task\n"
-        f"load_task({str(task)!r})\n"
-        "x = jnp.broadcast_to(jnp.eye(6, dtype=jnp.float32), (512, 6, 6))\n"
-        "print(jax.jit(jnp.linalg.cholesky).lower(x).as_text().count('lapack'))\n"
-    )
+# A user's task outside the MuJoCo family: its step factorises a batch of matrices.
+USER_TASK = """
+import jax.numpy as jnp
+from limen.task import Budget, EnvStep, Task
+
+
+def step(key, state, action):
+    factor = jnp.linalg.cholesky(state + 0.1 * jnp.eye(6))
+    return EnvStep(factor @ factor.T, jnp.bool_(False), jnp.bool_(False), jnp.zeros(1))
+
+
+TASK = Task(name="spd", description="", state_doc="", default_observation="",
+            default_reward="", reset=lambda key: jnp.eye(6), step=step,
+            success=lambda metric_sum, length, last: metric_sum[0] > 0, num_actions=2,
+            action_dim=None, max_steps=10, budget=Budget(64, 64, 0.0))
+"""
+COUNT_LAPACK = ("import jax, jax.numpy as jnp\n"
+                "x = jnp.broadcast_to(jnp.eye(6, dtype=jnp.float32), (512, 6, 6))\n"
+                "print(jax.jit(jnp.linalg.cholesky).lower(x).as_text().count('lapack'))\n")
+
+
+def _fresh_process(code: str, tmp_path) -> int:
+    """LAPACK calls in a batched Cholesky after ``code``, in a process of its own (this one
+    installed the lowering in conftest)."""
     env = {**os.environ, "JAX_PLATFORMS": "cpu"}
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
-                         timeout=120, cwd=Path(__file__).resolve().parents[1])
+    out = subprocess.run([sys.executable, "-c", code + COUNT_LAPACK], capture_output=True,
+                         text=True, env=env, timeout=300, cwd=tmp_path)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == "0"
+    return int(out.stdout.strip().splitlines()[-1])
+
+
+def test_loading_a_task_leaves_jax_as_it_is(tmp_path):
+    # Explicit, not a side effect of loading a task; and a fresh process lowers to LAPACK
+    # until something installs ours, so the zeros the tests below expect mean something.
+    task = tmp_path / "spd_task.py"
+    task.write_text(USER_TASK)
+    code = f"from limen.task import load_task\nload_task({str(task)!r})\n"
+    assert _fresh_process(code, tmp_path) > 0
+
+
+@pytest.mark.parametrize("command", [
+    ["eval", "--task", "no-such-task", "--interface", "missing.py"],
+    ["score", "missing-bag", "--interface", "missing.py"],
+    ["evolve", "--task", "no-such-task", "--out", "run"],
+    ["ablate", "--task", "no-such-task", "--out", "ablation", "--configs", "default"],
+])
+def test_the_commands_that_run_a_task_install_the_lowering(command, tmp_path):
+    code = ("from limen import cli\n"
+            "try:\n"
+            f"    cli.main({command!r})\n"
+            "except (Exception, SystemExit):\n"
+            "    pass  # stopped at the missing task or file, after main's start\n")
+    assert _fresh_process(code, tmp_path) == 0
+
+
+def _job_kwargs(job: str, tmp_path) -> dict:
+    task = tmp_path / "spd_task.py"
+    task.write_text(USER_TASK)
+    if job == "warm_job":
+        return {"task": str(task)}
+    candidate = {"task": "no-such-task", "observation": "", "reward": "", "budget": {},
+                 "ppo": {}, "seed": 0}
+    if job == "evaluate_job":
+        return candidate
+    policy = tmp_path / "policy"
+    policy.mkdir()
+    (policy / "policy.json").write_text("{}")  # skips its training: the rollout's own start
+    return {**candidate, "policy_dir": str(policy)}
+
+
+@pytest.mark.parametrize("target", ["limen.training.evaluate:warm_job",
+                                    "limen.evolution.evolve:evaluate_job",
+                                    "limen.robot.sim_jobs:rollout_job"])
+def test_every_jax_job_of_the_sandboxed_worker_installs_the_lowering(target, tmp_path):
+    from limen.safety.sandbox import Limits, Worker
+
+    job = target.rsplit(":", 1)[1]
+    with Worker(Limits(seconds=300, memory_mb=4000)) as w:  # a fresh child
+        out = w.run("sandbox_jobs:lapack_calls_after",
+                    {"target": target, "kwargs": _job_kwargs(job, tmp_path)})
+    assert out.ok, out.error
+    lapack, error = out.value
+    if job == "warm_job":  # it sampled the user's task
+        assert error == ""
+    else:  # stopped at the unknown task: past the job's start, before any JAX work
+        assert error.startswith("ValueError: unknown task 'no-such-task'"), error
+    assert lapack == 0

@@ -40,7 +40,7 @@ def test_offline_evolution_of_go1_from_the_cli(tmp_path):
     child = recs[1]
     genome = child["meta"]["genome"]  # an offline edit of the default genome, recorded
     assert child["parent"] == "c0000" and child["note"] and genome["obs"] and genome["reward"]
-    from tasks.go1_push import OFFLINE
+    from limen_tasks.go1_push import OFFLINE
     assert genome != OFFLINE["default"] and child["meta"]["ops"]
     assert "from the genome" in (out / "code" / "c0001.py").read_text()
     assert (out / "best_interface.py").is_file() and "best success" in r.stdout

@@ -20,7 +20,7 @@ import jax  # noqa: E402
 from limen.mutators import MutationContext, make_mutator  # noqa: E402
 from limen.mutators import mujoco_genes as genes  # noqa: E402
 from limen.safety.program import Interface, load_function, run_checks, trace_interface  # noqa: E402
-from tasks import go1_push, panda_track  # noqa: E402
+from limen_tasks import go1_push, panda_track  # noqa: E402
 
 PROPOSALS = 50
 

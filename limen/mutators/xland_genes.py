@@ -4,22 +4,31 @@ A genome names features and weighted reward terms; :func:`render` turns it into 
 program defining both ``get_observation`` and ``compute_reward``. The task's
 ``offline`` hints say which objects matter: ``pick`` (to pick up), ``carry`` (what
 the pocket then holds), ``target`` (to put it next to; None when holding is the
-goal) and ``others`` (distractors).
+goal) and ``others`` (distractors), each a (tile, colour) pair of names, and how
+those names read as the grid's ids: ``tile_ids`` and ``color_ids`` (name -> id; the
+gridworld tasks' shared ``xland_task`` adds both).
 """
 
 from __future__ import annotations
 
 import json
 
-from tasks._xland import COLOR_IDS, TILE_IDS
-
 # name -> (dimension formula, code). ``{k}`` is a view size, ``{role}`` an object.
 VIEW_SIZES = (3, 5, 7)
 
 
-def _obj(hints, role):
-    pair = hints.get(role)
-    return None if pair is None else (TILE_IDS[pair[0]], COLOR_IDS[pair[1]])
+def _ids(hints: dict, key: str) -> dict:
+    table = hints.get(key)
+    if not isinstance(table, dict) or not table:
+        raise ValueError(f"the task's offline hints need a non-empty {key!r} dict, name -> id "
+                         "(see limen/mutators/xland_genes.py)")
+    return table
+
+
+def _obj(hints, pair):
+    """A (tile, colour) pair of names as the grid's ids; None stays None."""
+    return None if pair is None else (_ids(hints, "tile_ids")[pair[0]],
+                                      _ids(hints, "color_ids")[pair[1]])
 
 
 def roles(hints) -> list[str]:
@@ -263,9 +272,10 @@ _MET_NEAR = """    pos, cell = _front(next_state)
 
 def render(genome: dict, hints: dict) -> str:
     near = bool(hints.get("target"))
-    others = tuple(_obj({"o": o}, "o") for o in hints.get("others", []))
+    others = tuple(_obj(hints, o) for o in hints.get("others", []))
     head = _PREAMBLE.format(
-        pick=_obj(hints, "pick"), carry=_obj(hints, "carry"), target=_obj(hints, "target"),
+        pick=_obj(hints, hints.get("pick")), carry=_obj(hints, hints.get("carry")),
+        target=_obj(hints, hints.get("target")),
         no_target="" if near else " (none: holding PICK is the goal)", others=others,
         aim_body=_AIM_NEAR if near else _AIM_HOLD,
         facing_body=_FACING_NEAR if near else _FACING_HOLD,

@@ -36,12 +36,16 @@ JOINT_FIELDS = ("qpos", "qvel")
 
 @dataclass
 class Trajectory:
+    """One recorded episode of T actions, wherever it was recorded: a rollout
+    (:func:`limen.robot.rollout.rollout`), a robot's episode, a bag read back."""
+
     raw: dict  # field -> (T+1, ...) array: the states acted in, then the final state
-    obs: np.ndarray  # (T, obs_dim) float32
-    action: np.ndarray  # (T,) or (T, action_dim)
-    reward: np.ndarray  # (T,)
+    obs: np.ndarray  # (T, obs_dim) float32: φ of the states acted in
+    action: np.ndarray  # (T,) or (T, action_dim): the actions applied
+    reward: np.ndarray  # (T,): R's value
     success: bool
-    meta: dict = field(default_factory=dict)
+    meta: dict = field(default_factory=dict)  # what a bag keeps of it (candidate, task, ...)
+    metric: dict = field(default_factory=dict)  # the task's summary (task.score_raw), if scored
 
     @property
     def steps(self) -> int:

@@ -11,25 +11,10 @@ JAX task's ``reset`` for the same seed.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from limen.robot.bags import Trajectory
 from limen.safety.program import OBS_FN, REWARD_FN, Interface, load_function
-
-
-@dataclass
-class Trajectory:
-    """``raw[k]`` is (T+1, ...): ``raw[k][t]`` is the state action ``t`` was taken in and
-    ``raw[k][T]`` the final state. ``obs`` (T, obs_dim) float32 is φ of the states
-    acted in, ``action`` (T, action_dim) the actions applied, ``reward`` (T,) R's value."""
-
-    raw: dict
-    obs: np.ndarray
-    action: np.ndarray
-    reward: np.ndarray
-    success: bool
-    metric: dict  # the task's summary (task.score_raw), success included
 
 
 def interface_functions(task, interface: Interface):
@@ -133,4 +118,4 @@ def rollout(task, interface: Interface, policy, steps: int | None = None,
         obs.append(o)
     stacked, action, metric = episode.outcome()
     return Trajectory(stacked, np.stack(obs), action, np.asarray(rewards, np.float32),
-                      bool(metric["success"]), metric)
+                      bool(metric["success"]), metric=metric)

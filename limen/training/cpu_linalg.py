@@ -11,8 +11,21 @@ in each of three runs, about 6 CPU-minutes in.
 batch instead (a loop over columns, each step one batched matrix-vector product), and
 batched triangular solves, whose LAPACK kernel fans out the same way, likewise (a loop
 over rows). A batched MJX Go1 step runs at 0.83x LAPACK's speed and compiles in 1.07x
-its time on a 2-core CPU (bench/bench_cpu_linalg.py, bench/RESULTS.md).
+its time on a 2-core CPU (bench/bench_cpu_linalg.py, results/README.md).
 Other platforms, complex and large matrices, and single solves keep JAX's lowering.
+
+Where it is installed: explicitly, once, where a process starts its JAX work, and never as
+a side effect of loading a task (a user's task outside the MuJoCo family needs it as much):
+
+    the sandboxed worker's JAX jobs   evaluate_job, warm_job, rollout_job, before anything else
+    the limen command line            main(), for evolve, ablate, eval and score
+    the ROS nodes                     main() of evolve, sim and phi
+    scripts                           the bench/*.py that run a task in their own process,
+                                      bags/make_samples.py
+    the test session                  tests/conftest.py
+
+A script of your own that runs a task on the CPU calls ``install()`` before its first jit.
+tests/test_cpu_linalg.py checks the worker's jobs and the command line.
 """
 
 from __future__ import annotations

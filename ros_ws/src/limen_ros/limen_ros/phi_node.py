@@ -170,6 +170,9 @@ class Phi(Node):
 
 
 def main(args=None):
+    from limen.training import cpu_linalg
+
+    cpu_linalg.install()  # before the node's JAX work (limen/training/cpu_linalg.py)
     return run(Phi, args, events=lambda node: node.executor_kind == "events")
 
 

@@ -174,6 +174,9 @@ class Sim(Node):
 
 
 def main(args=None):
+    from limen.training import cpu_linalg
+
+    cpu_linalg.install()  # before the node's JAX work (limen/training/cpu_linalg.py)
     return run(Sim, args)
 
 
