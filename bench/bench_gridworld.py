@@ -61,7 +61,8 @@ def raw_env_steps_per_s(task, num_envs: int, steps: int) -> float:
 
 def train_steps_per_s(task, interface, budget, chunks_to_time=2):
     from limen.training.evaluate import check
-    from limen.training.ppo import PPOConfig, compile_trainer, make_trainer
+    from limen.training.config import PPOConfig
+    from limen.training.trainer import compile_trainer, make_trainer
 
     c = check(task, interface)
     trainer = make_trainer(task, c.get_observation, c.compute_reward, c.obs_dim, budget,
@@ -104,8 +105,10 @@ def main():
 
     from limen.safety.program import Interface
     from limen.task import load_task
+    from limen.training import cpu_linalg
     from offline_chain import offline_chain
 
+    cpu_linalg.install()  # before this process's JAX work (limen/training/cpu_linalg.py)
     task = load_task(args.task)
     budget = task.budget if args.num_envs is None else task.budget._replace(num_envs=args.num_envs)
     default = Interface(task.default_observation, task.default_reward)

@@ -217,7 +217,8 @@ def test_an_unannealed_2x_training_passes_through_the_whole_1x_training(easy):
     """Where the learning rate is constant (Go1, Panda), a 2x re-training's checkpoint at
     the budget is the 1x training on the same seeds, to the bit: one run gives both."""
     from limen.training.evaluate import evaluate_interface, read_at_budget
-    from limen.training.ppo import config_for, prefix_checkpoint
+    from limen.training.config import config_for
+    from limen.training.plan import prefix_checkpoint
     from limen.safety.program import Interface
 
     iface = Interface(easy.default_observation, easy.default_reward)

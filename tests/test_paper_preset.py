@@ -8,9 +8,10 @@ import pytest
 
 from conftest import TINY
 
-from limen.training.ppo import PPOConfig, config_for, make_trainer, preset_overrides
+from limen.training.config import PPOConfig, config_for, preset_overrides
 from limen.safety.program import Interface, combine
-from limen.training.recurrent import init_recurrent, recurrent_step, replay_sequence
+from limen.training.gru import init_recurrent, recurrent_step, replay_sequence
+from limen.training.trainer import make_trainer
 from limen.task import Budget, EnvStep, Task
 
 # A 32-env preset run needs num_envs divisible by its 16 minibatches; TINY has 32.
@@ -169,7 +170,7 @@ def test_paper_preset_trains_a_gridworld_through_the_cli(tmp_path, easy, monkeyp
 def test_paper_preset_trains_go1_push():
     pytest.importorskip("mujoco")
     from limen.training.evaluate import evaluate_interface
-    from tasks import go1_push
+    from limen_tasks import go1_push
 
     go1 = go1_push.make(max_steps=40)  # short episodes, as tests/test_mujoco.py
     ppo, preset_budget = preset_overrides(go1, "paper")

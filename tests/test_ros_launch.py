@@ -230,7 +230,7 @@ def test_each_parameter_file_holds_only_what_its_node_declares_and_the_node_take
 
 
 def test_evolve_node_with_ppo_paper_records_the_paper_preset_in_run_json(started):
-    from limen.training.ppo import preset_overrides
+    from limen.training.config import preset_overrides
     from limen.task import load_task
 
     settings = json.loads((started["dir"] / "run" / "run.json").read_text())

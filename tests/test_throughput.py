@@ -11,7 +11,8 @@ import test_program
 from conftest import TINY
 
 from limen.training.evaluate import _transitions, check, sample_transitions
-from limen.training.ppo import compile_trainer, config_for, make_trainer
+from limen.training.config import config_for
+from limen.training.trainer import compile_trainer, make_trainer
 from limen.safety.program import Interface, Rejected, check_interface
 from limen.task import load_task, worker_env
 

@@ -15,7 +15,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from limen.training.ppo import PPOConfig, compile_trainer, config_for, make_trainer, prefix_checkpoint
+from limen.training.config import PPOConfig, config_for
+from limen.training.plan import prefix_checkpoint
+from limen.training.trainer import compile_trainer, make_trainer
 from limen.safety.program import Interface, Rejected, check_interface, run_checks, trace_interface
 from limen.task import Budget, Task, gate_passes
 
@@ -51,7 +53,9 @@ def sample_transitions(task: Task, envs: int = 8, steps: int = 24, seed: int = 0
 def warm_job(task: str, progress=None) -> dict:
     """A worker's warm-up: the task's sample states, which every candidate's check uses."""
     from limen.task import load_task
+    from limen.training import cpu_linalg
 
+    cpu_linalg.install()  # the worker's JAX work starts here (limen/training/cpu_linalg.py)
     t0 = time.perf_counter()
     _transitions(load_task(task))
     return {"seconds": time.perf_counter() - t0}
@@ -227,7 +231,7 @@ def continue_training(advance, runner, steps_per_chunk: int, done: int, more: in
 
 def read_at_budget(result: dict, shorter: Budget, longer: Budget, cfg: PPOConfig) -> dict:
     """``result["at_budget"]`` of a ``longer`` re-training: its checkpoint that is exactly
-    a whole ``shorter`` training on the same seeds (``ppo.prefix_checkpoint``), so one run
+    a whole ``shorter`` training on the same seeds (``plan.prefix_checkpoint``), so one run
     tells 1x from Fx without the seed-to-seed spread of two; else a note says why not."""
     c = prefix_checkpoint(shorter, longer, cfg)
     if c is None or c > len(result["curves"]):
