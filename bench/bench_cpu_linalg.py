@@ -38,12 +38,11 @@ def measure(ours: bool, envs: int, steps: int) -> dict:
     import jax.numpy as jnp
     import jax.scipy.linalg as jsl
 
-    from limen.training import cpu_linalg
+    from limen.task import load_task
 
-    if ours:
+    if ours:  # LAPACK's side installs nothing: loading the task below leaves JAX as it is
+        from limen.training import cpu_linalg
         cpu_linalg.install()
-    else:
-        cpu_linalg.install = lambda: True  # the MuJoCo task below would install it
     out = {}
     for n in (9, 18):
         m = np.random.default_rng(0).normal(size=(envs, n, n)).astype(np.float32)
@@ -58,9 +57,7 @@ def measure(ours: bool, envs: int, steps: int) -> dict:
             0, reps, lambda i, x: x + 1e-3 * solve(c, b + x), jnp.zeros_like(b)))
         out[f"cholesky_n{n}_ms"] = 1e3 * _timed(chol, a) / reps
         out[f"cho_solve_n{n}_ms"] = 1e3 * _timed(sol, c, b) / reps
-    from tasks import go1_push
-
-    task = go1_push.make()
+    task = load_task("go1-push")
     keys = jax.random.split(jax.random.key(0), envs)
     states = jax.jit(jax.vmap(task.reset))(keys)
     step = jax.vmap(task.step)

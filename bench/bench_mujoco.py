@@ -86,7 +86,9 @@ def main() -> int:
     from limen.training.evaluate import evaluate_interface
     from limen.safety.program import Interface
     from limen.task import load_task
+    from limen.training import cpu_linalg
 
+    cpu_linalg.install()  # before this process's JAX work (limen/training/cpu_linalg.py)
     task = load_task(args.task)
     over = {k: v for k, v in (("full_steps", args.full_steps), ("seeds", args.seeds),
                               ("num_envs", args.num_envs), ("chunks", args.chunks),

@@ -49,7 +49,9 @@ def main():
     from limen.robot.bags import task_raw_fields
     from limen.robot.phi import FrameAssembler, FramePhi, load_interface
     from limen.task import load_task
+    from limen.training import cpu_linalg
 
+    cpu_linalg.install()  # before this process's JAX work (limen/training/cpu_linalg.py)
     out = {"machine": machine(), "load_at_start": os.getloadavg()[0]}
     base = Path(tempfile.mkdtemp(prefix="limen-bench-phi-"))
     for name in ("go1-push", "gridworld-easy"):

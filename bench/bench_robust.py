@@ -24,7 +24,7 @@ os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
 
 
 def main() -> None:
-    from limen.evolution.evolve import ROBUST_FACTOR, Evolution, Settings
+    from limen.evolution.evolve import ROBUST_FACTOR, Evolution, Settings, run_job
     from limen.evolution.store import RunStore
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -41,25 +41,25 @@ def main() -> None:
               if v is not None}
     budget["cascade_threshold"] = 0.0  # every job trains the whole budget
     settings = Settings(task=a.task, budget=budget, ppo={"anneal_lr": False},
-                        seconds=a.seconds, memory_mb=16000)
+                        seconds=a.seconds, memory_mb=16000, fitness="robust")
     evo = Evolution(settings, RunStore(Path(tempfile.mkdtemp()) / "run"))
     t = evo.task
     record = {"id": "default", "observation": t.default_observation, "reward": t.default_reward}
-    twice = t.budget._replace(**budget).longer(ROBUST_FACTOR)._asdict()
-    on = evo._longer()  # the archive is empty: the default enters, so the job goes on
+    twice = settings.budget_on(t).longer(ROBUST_FACTOR)._asdict()
+    job = evo.job(record)  # the archive is empty: the default enters, so the job goes on
 
     def timed(**kw):
         t0 = time.perf_counter()
-        out = evo._train(record, evo.worker, **kw)
+        out = run_job(evo.worker, {**job, **kw})
         if not out.get("ok"):
             sys.exit(f"error: a job failed at {out.get('stage')}: {out.get('error')}")
         return out, time.perf_counter() - t0
 
     try:
-        timed(budget=budget)  # warm-up: the worker starts and the compile cache fills
-        one, s_one = timed(budget=budget)
-        two, s_two = timed(budget=twice)
-        went_on, s_on = timed(budget=budget, longer=on)
+        timed(longer=None)  # warm-up: the worker starts and the compile cache fills
+        one, s_one = timed(longer=None)
+        two, s_two = timed(budget=twice, longer=None)
+        went_on, s_on = timed()
     finally:
         evo.worker.close()
     c = went_on.get("continued") or {}

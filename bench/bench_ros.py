@@ -247,7 +247,9 @@ def main():
     import rclpy
 
     from limen.task import load_task
+    from limen.training import cpu_linalg
 
+    cpu_linalg.install()  # before this process's JAX work (limen/training/cpu_linalg.py)
     results = {"machine": machine(), "load_at_start": os.getloadavg()[0]}
     base = Path(tempfile.mkdtemp(prefix="limen-bench-ros-"))
     results["bag"] = bag_throughput(load_task("gridworld-easy"), base, args.bag_steps)

@@ -23,7 +23,9 @@ t0 = time.perf_counter()
 sys.path.insert(0, sys.argv[2])
 from limen.training.evaluate import evaluate_interface
 from limen.task import load_task
+from limen.training import cpu_linalg
 from offline_chain import offline_chain
+cpu_linalg.install()
 task = load_task(sys.argv[1])
 r = evaluate_interface(task, offline_chain(task, 6)[-1])
 print(json.dumps({**r["timings"], "fitness": r["fitness"], "stage": r["stage"],

@@ -1,4 +1,4 @@
-"""``limen``: evolve interfaces, score one interface, show a run, list tasks."""
+"""``limen``: evolve interfaces, score one interface, show a run, list and check tasks."""
 
 from __future__ import annotations
 
@@ -11,9 +11,14 @@ import signal
 import sys
 from pathlib import Path
 
+from limen.cli_tasks import add_task_parsers
+
 BUDGET_FLAGS = ("cascade_steps", "full_steps", "cascade_threshold", "seeds", "num_envs",
                 "num_steps", "eval_episodes", "chunks", "cascade_metric")
 _BUDGET_KIND = {"cascade_threshold": float, "cascade_metric": str}
+# The commands that may run a task's JAX code in this process: they install the CPU
+# lowerings first (limen/training/cpu_linalg.py says why and where).
+JAX_COMMANDS = ("evolve", "ablate", "eval", "score", "check-task")
 
 
 def _add_budget_flags(p: argparse.ArgumentParser) -> None:
@@ -71,7 +76,7 @@ def _trainer_preset(task_name: str, name: str | None) -> tuple[dict, dict]:
     task has no such preset."""
     if not name:
         return {}, {}
-    from limen.training.ppo import preset_overrides
+    from limen.training.config import preset_overrides
     from limen.task import load_task
     return preset_overrides(load_task(task_name), name)
 
@@ -97,7 +102,8 @@ def cmd_evolve(args) -> int:
     _leave_accelerator_to_worker()
 
     from limen.report.display import Progress
-    from limen.evolution.evolve import Evolution, Settings
+    from limen.evolution.evolve import Evolution
+    from limen.evolution.record import trained_default
     from limen.evolution.store import RunStore
 
     console = Console()
@@ -106,48 +112,8 @@ def cmd_evolve(args) -> int:
         console.print(f"[red]{args.out} already holds a run[/]: pass --resume to continue it, "
                       "or choose another --out")
         return 2
-    if args.resume and store.exists():
-        saved = store.settings()
-        saved.pop("created", None)
-        settings = Settings(**saved)
-        if args.iterations is not None:
-            settings.iterations = args.iterations
-        if args.max_cost is not None:
-            settings.max_cost = args.max_cost
-        # Where it runs may change between sessions (another machine, more GPUs).
-        if args.devices is not None:
-            settings.devices = [d for d in args.devices.split(",") if d]
-        if args.workers is not None:
-            settings.workers = args.workers
-        if args.workers_per_device is not None:
-            settings.workers_per_device = args.workers_per_device
-        if args.ppo and settings.ppo.get("preset") != args.ppo:
-            console.print(f"[red]error:[/] --ppo {args.ppo}: a resumed run keeps the trainer "
-                          "it started with")
-            return 2
-    else:
-        iterations = 10 if args.iterations is None else args.iterations
-        if args.iid is not None:
-            iterations = args.iid
-        try:
-            ppo, preset_budget = _trainer_preset(args.task, args.ppo)
-            overrides = _budget_overrides(args)
-        except ValueError as e:
-            console.print(f"[red]error:[/] {e}")
-            return 2
-        settings = Settings(task=args.task, mutator=args.mutator, iterations=iterations,
-                            seed=args.seed, budget={**preset_budget, **overrides},
-                            ppo=ppo,
-                            seconds=args.seconds, memory_mb=args.memory_mb,
-                            evolve=args.evolve, iid=args.iid is not None,
-                            max_cost=args.max_cost,
-                            max_mutator_failures=args.max_mutator_failures,
-                            llm=_llm_settings(args), prompts=args.prompts,
-                            prices=args.prices, replay=args.replay, workers=args.workers or 1,
-                            devices=[d for d in (args.devices or "").split(",") if d],
-                            workers_per_device=args.workers_per_device,
-                            fitness=args.fitness)
     try:
+        settings = _evolve_settings(args, store)
         evo = Evolution(settings, store)
     except ValueError as e:  # a bad setting, a missing key: before anything runs
         console.print(f"[red]error:[/] {e}")
@@ -172,11 +138,53 @@ def cmd_evolve(args) -> int:
     if best is None:
         console.print("[red]no candidate trained successfully[/]")
         return 1
-    default = next((r for r in evo.records if r["iteration"] == 0 and r.get("ok")), None)
+    default = trained_default(evo.records)
     base = f" (default interface {default['fitness']:.3f})" if default else ""
     console.print(f"[bold]best success {best['fitness']:.3f}[/] by {best['id']}{base}; "
                   f"exported to {store.root / 'best_interface.py'}")
     return 0
+
+
+def _evolve_settings(args, store):
+    """The run's Settings: those it was started with (``--resume``; where it runs and how
+    long may change), else the flags'. ValueError for a bad one."""
+    from limen.evolution.evolve import Settings
+
+    if args.resume and store.exists():
+        saved = store.settings()
+        saved.pop("created", None)
+        settings = Settings(**saved)
+        if args.iterations is not None:
+            settings.iterations = args.iterations
+        if args.max_cost is not None:
+            settings.max_cost = args.max_cost
+        # Where it runs may change between sessions (another machine, more GPUs).
+        if args.devices is not None:
+            settings.devices = [d for d in args.devices.split(",") if d]
+        if args.workers is not None:
+            settings.workers = args.workers
+        if args.workers_per_device is not None:
+            settings.workers_per_device = args.workers_per_device
+        if args.ppo and settings.ppo.get("preset") != args.ppo:
+            raise ValueError(f"--ppo {args.ppo}: a resumed run keeps the trainer it started "
+                             "with")
+        return settings
+    iterations = 10 if args.iterations is None else args.iterations
+    if args.iid is not None:
+        iterations = args.iid
+    ppo, preset_budget = _trainer_preset(args.task, args.ppo)
+    return Settings(task=args.task, mutator=args.mutator, iterations=iterations,
+                    seed=args.seed, budget={**preset_budget, **_budget_overrides(args)},
+                    ppo=ppo,
+                    seconds=args.seconds, memory_mb=args.memory_mb,
+                    evolve=args.evolve, iid=args.iid is not None,
+                    max_cost=args.max_cost,
+                    max_mutator_failures=args.max_mutator_failures,
+                    llm=_llm_settings(args), prompts=args.prompts,
+                    prices=args.prices, replay=args.replay, workers=args.workers or 1,
+                    devices=[d for d in (args.devices or "").split(",") if d],
+                    workers_per_device=args.workers_per_device,
+                    fitness=args.fitness)
 
 
 def _add_llm_flags(p: argparse.ArgumentParser):
@@ -206,10 +214,9 @@ def _llm_settings(args) -> dict:
 
 def cmd_prompt(args) -> int:
     """Print the prompt the loop would send next (no model is called)."""
-    import random
-
     _leave_accelerator_to_worker()
     from limen.evolution.evolve import Evolution, Settings
+    from limen.evolution.record import is_elite
     from limen.mutators import prompt
     from limen.evolution.store import RunStore
 
@@ -223,11 +230,11 @@ def cmd_prompt(args) -> int:
     evo = Evolution(s, store)  # its worker starts only when a job runs: never, here
     evo.records = store.load()
     for r in evo.records:
-        if r.get("ok") and r.get("obs_dim") is not None:
+        if is_elite(r):
             evo.archive.add(r)
     it = args.iteration if args.iteration is not None else \
         max((r["iteration"] for r in evo.records), default=0) + 1
-    ctx = evo._context(it, random.Random(f"{s.seed}:{it}"))
+    ctx = evo.context(it)
     system, user = prompt.build(ctx, prompt.Templates(args.prompts or s.prompts), s.evolve,
                                 s.iid)
     print(f"=== system ===\n{system}\n\n=== user (iteration {it}, parent "
@@ -250,7 +257,7 @@ def _print_chunks(**event) -> None:
 def cmd_eval(args) -> int:
     from limen.training.evaluate import evaluate_interface, read_at_budget
     from limen.training.hacking import annotate, describe
-    from limen.training.ppo import config_for
+    from limen.training.config import config_for
     from limen.safety.program import Interface
     from limen.task import load_task
 
@@ -344,6 +351,7 @@ def cmd_show(args) -> int:
     from rich.console import Console
 
     from limen.report.display import archive_table, candidates_table, hacking_lines
+    from limen.evolution.record import total_cost
     from limen.evolution.store import load_run
 
     try:
@@ -362,7 +370,7 @@ def cmd_show(args) -> int:
                   f"QD score {stats['qd_score']:.3f}")
     for line in hacking_lines(records):
         console.print(f"[yellow]success collapsed[/] {line}", highlight=False)
-    cost = sum(((r.get("meta") or {}).get("llm") or {}).get("cost_usd") or 0 for r in records)
+    cost = total_cost(records)
     if cost:
         console.print(f"LLM cost ${cost:.4f}")
     return 0
@@ -435,22 +443,6 @@ def cmd_report(args) -> int:
     return 0
 
 
-def cmd_tasks(args) -> int:
-    from limen.task import list_tasks, load_task
-
-    for name in sorted(list_tasks()):
-        try:
-            t = load_task(name)
-        except ImportError as e:  # an optional extra (e.g. mujoco) is not installed
-            print(f"{name:20s} unavailable: {e}")
-            continue
-        b = t.budget
-        print(f"{name:20s} {t.description.splitlines()[0]}\n{'':20s} budget: cascade "
-              f"{b.cascade_steps:,} / full {b.full_steps:,} steps x {b.seeds} seeds, "
-              f"threshold {b.cascade_metric} {b.cascade_threshold}")
-    return 0
-
-
 def cmd_score(args) -> int:
     """Re-score a recorded trajectory (a rosbag2 bag from the ROS bridge) offline."""
     from limen.robot.phi import score
@@ -503,7 +495,7 @@ def main(argv=None) -> int:
                         "(CUDA_VISIBLE_DEVICES)")
     e.add_argument("--workers-per-device", type=int, default=None, metavar="K",
                    help="with --devices: K workers share each GPU, so some compile while "
-                        "others train (default: the task's, 4 for gridworlds, 2 for MuJoCo)")
+                        "others train (default: the task's, 8 for gridworlds, 2 for MuJoCo)")
     e.add_argument("--evolve", default="joint", choices=("joint", "reward", "obs"),
                    help="which program evolves; the other stays the task's default")
     e.add_argument("--iid", type=int, default=None, metavar="N",
@@ -583,12 +575,14 @@ def main(argv=None) -> int:
     r.add_argument("--out", default=None, help="the HTML file (default: RUN/report.html)")
     r.set_defaults(fn=cmd_report)
 
-    t = sub.add_parser("tasks", help="list the tasks")
-    t.set_defaults(fn=cmd_tasks)
+    add_task_parsers(sub)  # tasks, check-task (limen/cli_tasks.py)
 
     _add_score_parser(sub)
 
     args = p.parse_args(argv)
+    if args.cmd in JAX_COMMANDS:
+        from limen.training import cpu_linalg
+        cpu_linalg.install()
     if not getattr(args, "json", False):
         return args.fn(args)
     with _stdout_holds_json_only() as args.json_out:

@@ -101,3 +101,22 @@ def daemon(progress=None):
 
 def threads(progress=None):
     return len(os.listdir("/proc/self/task"))
+
+
+def lapack_calls_after(target, kwargs, progress=None):
+    """Run the job ``target`` (``module:function``) here as the worker would, then count the
+    LAPACK calls in a batched Cholesky's CPU lowering: 0 once limen's is installed. Returns
+    (the count, the job's error or "")."""
+    import importlib
+
+    import jax
+    import jax.numpy as jnp
+
+    module, name = target.rsplit(":", 1)
+    try:
+        getattr(importlib.import_module(module), name)(**kwargs)
+        error = ""
+    except Exception as e:  # a job stopped early has still run its start
+        error = f"{type(e).__name__}: {e}"
+    x = jnp.broadcast_to(jnp.eye(6, dtype=jnp.float32), (512, 6, 6))
+    return jax.jit(jnp.linalg.cholesky).lower(x).as_text().count("lapack"), error

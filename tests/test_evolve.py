@@ -156,7 +156,7 @@ def test_a_stopped_candidate_is_taken_up_not_proposed_again(tmp_path):
     record, failed = again.propose(1)
     assert failed is None and record == proposed
     assert again.mutator.sources == [SYNTAX]  # not asked for c0001
-    again._finish(record, {"ok": False, "stage": "x", "error": "e", "failure": "error"})
+    again.finish(record, {"ok": False, "stage": "x", "error": "e", "failure": "error"})
     assert store.pending("c0001") is None and again.cost() == 0.25
     again.worker.close()
     assert [r["id"] for r in RunStore(store.root).load()] == ["c0001"]
@@ -194,3 +194,18 @@ def test_sigterm_stops_the_run_as_ctrl_c_does_and_leaves_no_worker(tmp_path):
         time.sleep(0.1)
     assert _session(proc.pid) == []
     assert 1 <= len(log.read_text().splitlines()) < 5
+
+
+def test_a_bad_setting_fails_where_it_is_made(tmp_path):
+    """Mode and fitness when the Settings are built (CLI, ROS node, a resumed run.json);
+    the cascade gate, which needs the task, when the task is loaded."""
+    import pytest
+
+    with pytest.raises(ValueError, match="unknown evolve mode 'both': joint, reward or obs"):
+        Settings(evolve="both")
+    with pytest.raises(ValueError, match="unknown fitness 'best': final or robust"):
+        Settings(fitness="best")
+    gate = Settings(task="gridworld-easy", budget={"cascade_metric": "eval_error"})
+    with pytest.raises(ValueError, match="task gridworld-easy defines no episode_error"):
+        Evolution(gate, RunStore(tmp_path / "run"), worker=object())
+    assert not (tmp_path / "run").exists()

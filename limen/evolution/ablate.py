@@ -25,7 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from limen.evolution.evolve import Evolution, Settings
+from limen.evolution.evolve import Evolution, Settings, run_job
+from limen.evolution.record import trained_default
 from limen.evolution.store import RunStore, atomic_write
 
 CONFIGS = ("default", "reward", "obs", "joint", "iid")
@@ -84,7 +85,7 @@ class Ablation:
     def share_default(self, config: str, evo: Evolution) -> None:
         """Iteration 0 of every configuration trains the same thing (the default interface,
         same seed, budget and trainer): a run that lacks it gets a copy of an earlier
-        configuration's record, stored by the same ``Evolution._finish``."""
+        configuration's record, stored by the same ``Evolution.finish``."""
         same = ("task", "seed", "budget", "ppo", "fitness")
         evo.restore()
         if evo.records:
@@ -94,18 +95,17 @@ class Ablation:
             if not store.exists() or any(store.settings().get(k) != getattr(evo.s, k)
                                          for k in same):
                 continue
-            first = next((r for r in store.load() if r["iteration"] == 0 and r.get("ok")),
-                         None)
+            first = trained_default(store.load())
             if first is not None:
                 copy = {**first, "copied_from": f"{other}/{first['id']}", "seconds": 0.0}
                 evo.prepare(copy)  # its code file, as for a trained candidate
-                evo._finish(copy, {})
+                evo.finish(copy, {})
                 return
 
     def retrain_budget(self) -> dict:
         from limen.task import load_task
 
-        b = load_task(self.base.task).budget._replace(**self.base.budget)
+        b = self.base.budget_on(load_task(self.base.task))
         return b._replace(seeds=self.retrain_seeds, cascade_threshold=0.0)._asdict()
 
     def retrain(self, config: str, evo: Evolution, worker=None) -> dict:
@@ -121,12 +121,15 @@ class Ablation:
                 return saved
         seed = self.base.seed + FRESH_SEEDS
         budget = self.retrain_budget()
-        trainer = Evolution(replace(evo.s, seed=seed, budget=budget), evo.store,
-                            mutator=evo.mutator, on_event=evo.emit, worker=worker)
+        # its job in the run, on fresh seeds at the full budget: no policy kept, no 2x
+        job = {**evo.job(best), "budget": budget, "seed": seed, "policy_dir": None,
+               "longer": None}
+        trainer = worker or evo.new_worker()
         try:
-            result = trainer._train(best, trainer.worker, budget)
+            result = run_job(trainer, job,
+                             on_progress=lambda **m: evo.emit("stage", id=best["id"], **m))
         finally:
-            trainer.worker.close()
+            trainer.close()
         out = {"config": config, "best_id": best["id"], "run_best": best["fitness"],
                "observation": best["observation"], "reward": best["reward"],
                "seed": seed, "budget": budget, "result": result}

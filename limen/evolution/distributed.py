@@ -29,9 +29,10 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
-from limen.training.hacking import annotate
+if TYPE_CHECKING:
+    from limen.evolution.evolve import Candidate
 
 
 @dataclass
@@ -208,15 +209,16 @@ class Claimant:
 class DistributedEvolution:
     """Drives :class:`limen.evolution.evolve.Evolution` through a :class:`Dispatcher`.
 
-    Candidates are proposed by the same ``Evolution.propose`` and finished by the same
-    ``Evolution._finish`` as in ``limen evolve``, so the run directory and archive are
-    identical; up to ``parallel`` candidates are out at once (each proposed from the
-    archive as it stands then: asynchronous MAP-Elites). When all are done, one rollout
-    job of the best candidate is offered, if ``rollout`` is set.
-    With --fitness robust the sim goes on to 2x in the same job where the learning rate is
-    constant; else an entrant's 2x training is a second job, ``<id>-2x``, and the record
-    is finished when it returns (a driver stopped meanwhile offers the 2x again on resume:
-    the 1x waits in the run's ``pending/``).
+    A scheduler over the same ``ask``/``tell`` as ``limen evolve``, so the run directory
+    and archive are identical; a candidate's job goes out as an offer, and its result
+    comes back from the sim that claimed it. Up to ``parallel`` jobs are out at once
+    (each candidate proposed from the archive as it stands then: asynchronous
+    MAP-Elites). When all are done, one rollout job of the best candidate is offered, if
+    ``rollout`` is set. With --fitness robust the sim goes on to 2x in the same job where
+    the learning rate is constant; else ``tell`` gives an entrant's 2x training back as a
+    second job, offered as ``<id>-2x``, and the record is finished when it returns (a
+    driver stopped meanwhile offers the 2x again on resume: the 1x waits in the run's
+    ``pending/``).
     """
 
     def __init__(self, evo, dispatcher: Dispatcher, parallel: int = 2, rollout: bool = True):
@@ -224,60 +226,48 @@ class DistributedEvolution:
         self.dispatcher = dispatcher
         self.parallel = max(1, parallel)
         self.rollout = rollout
-        self.pending: dict[str, dict] = {}  # job id -> record being evaluated remotely
-        self.first: dict[str, dict] = {}  # 2x job id -> its candidate's 1x result (robust)
+        self.out: dict[str, Candidate] = {}  # job id -> the candidate it evaluates remotely
         self.queued: list[dict] = []  # offers made outside pump, sent by the next pump
-        self.started: dict[str, float] = {}
-        self.todo: list[int] = []
         self.rollout_result: dict | None = None
         self._rollout_offered = False
 
     def start(self) -> None:
-        self.todo = self.evo.resume()
+        self.evo.resume()
 
-    def _payload(self, record: dict) -> dict:
+    @property
+    def pending(self) -> dict[str, dict]:
+        """Job id -> the record it evaluates, for each job out."""
+        return {job: candidate.record for job, candidate in self.out.items()}
+
+    def _payload(self, cid: str, job: dict, kind: str = "evaluate") -> dict:
+        """A sim's job: ``evaluate_job``'s arguments but the policy folder (a path on this
+        machine; a sim keeps a policy only for a rollout), the limits, the run directory."""
         s = self.evo.s
-        return {"kind": "evaluate", "id": record["id"], "task": s.task,
-                "observation": record["observation"], "reward": record["reward"],
-                "budget": s.budget, "ppo": s.ppo, "seed": s.seed,
-                "seconds": s.seconds, "memory_mb": s.memory_mb,
-                "run_dir": str(self.evo.store.root.resolve())}
+        args = {k: v for k, v in job.items() if k != "policy_dir"}
+        return {"kind": kind, "id": cid, **args, "seconds": s.seconds,
+                "memory_mb": s.memory_mb, "run_dir": str(self.evo.store.root.resolve())}
+
+    def _offer(self, candidate: Candidate) -> dict:
+        self.out[candidate.job_id] = candidate
+        return self.dispatcher.offer(candidate.job_id,
+                                     self._payload(candidate.record["id"], candidate.job))
+
+    def _offer_rollout(self, best: dict) -> dict:
+        plain = {k: v for k, v in self.evo.job(best).items() if k != "longer"}
+        payload = {**self._payload(best["id"], plain, kind="rollout"), "fitness": best["fitness"]}
+        return self.dispatcher.offer(f"rollout-{best['id']}", payload)
 
     def pump(self) -> list[dict]:
         """Propose while there is room; returns the messages to publish now."""
         out = []
-        while self.todo and len(self.pending) < self.parallel:
-            if self.evo.should_stop():  # cost limit, failed mutations: propose no more
-                self.evo.emit("stop", reason=self.evo.stopped, cost=self.evo.cost())
-                self.todo = []
-                break
-            iteration = self.todo.pop(0)
-            t0 = time.time()
-            record, failed = self.evo.propose(iteration)
-            if failed is None:
-                failed = self.evo.prepare(record)  # cheap and safe here: no need to ship it
-            if failed is not None:
-                failed["seconds"] = time.time() - t0
-                self.evo._finish(record, failed)
-                continue
-            self.evo.emit("start", id=record["id"], iteration=iteration,
-                          parent=record["parent"], note=record["note"])
-            first = self.evo.trained.pop(record["id"], None)  # its 1x, kept before a stop
-            if first is not None:
-                if not self._offer_2x(record, first, t0):
-                    self.evo._finish(record, first)
-                continue
-            self.pending[record["id"]] = record
-            self.started[record["id"]] = t0
-            longer = self.evo._longer() if self.evo.s.fitness == "robust" else None
-            out.append(self.dispatcher.offer(record["id"],
-                                             {**self._payload(record), "longer": longer}))
-        if not self.todo and not self.pending and self.rollout and not self._rollout_offered:
+        while len(self.out) < self.parallel and (candidate := self.evo.ask()) is not None:
+            if not candidate.finished:  # else a failure, stored already
+                out.append(self._offer(candidate))
+        if not self.evo.todo and not self.out and self.rollout and not self._rollout_offered:
             best = self.evo.best()
             self._rollout_offered = True
             if best is not None:
-                payload = {**self._payload(best), "kind": "rollout", "fitness": best["fitness"]}
-                out.append(self.dispatcher.offer(f"rollout-{best['id']}", payload))
+                out.append(self._offer_rollout(best))
         out, self.queued = out + self.queued, []
         out.extend(self.dispatcher.tick())
         return out
@@ -294,36 +284,18 @@ class DistributedEvolution:
         if job.startswith("rollout-"):
             self.rollout_result = {**msg["result"], "node": msg["node"]}
             return True
-        record = self.pending.pop(job)
+        candidate = self.out.pop(job)
         # A sim reports how the candidate did, never what the candidate was.
-        result = {k: v for k, v in msg["result"].items() if k not in record}
-        started = self.started.pop(job)
-        if job in self.first:  # the 2x training of a --fitness robust entrant
-            first = self.first.pop(job)
-            self.evo._robust_end(first, annotate(result))
-            first.update(seconds=time.time() - started, evaluated_2x_by=msg["node"])
-            self.evo._finish(record, first)
-            return True
-        result.update(seconds=time.time() - started, evaluated_by=msg["node"])
-        if not (self.evo.s.fitness == "robust" and result.get("ok")
-                and self._offer_2x(record, result, started)):
-            self.evo._finish(record, result)
-        return True
-
-    def _offer_2x(self, record: dict, first: dict, started: float) -> bool:
-        """--fitness robust: offer ``<id>-2x`` where ``first`` (the 1x) needs one."""
-        twice = self.evo._robust_start(record, first)
-        if twice is None:
-            return False
-        second = f"{record['id']}-2x"
-        self.pending[second], self.started[second], self.first[second] = record, started, first
-        self.queued.append(self.dispatcher.offer(
-            second, {**self._payload(record), "budget": twice}))
+        result = {k: v for k, v in msg["result"].items() if k not in candidate.record}
+        by = "evaluated_2x_by" if candidate.is_2x else "evaluated_by"
+        candidate = self.evo.tell(candidate, result, **{by: msg["node"]})
+        if not candidate.finished:  # the 2x training of a --fitness robust entrant
+            self.queued.append(self._offer(candidate))
         return True
 
     @property
     def finished(self) -> bool:
-        if self.todo or self.pending:
+        if self.evo.todo or self.out:
             return False
         return not self.rollout or (self._rollout_offered and
                                     (self.rollout_result is not None or self.evo.best() is None))
@@ -331,7 +303,7 @@ class DistributedEvolution:
     def status(self) -> dict:
         best = self.evo.best()
         return {"done": len(self.evo.records), "total": self.evo.s.iterations + 1,
-                "pending": sorted(self.pending), "stats": self.evo.archive.stats(),
+                "pending": sorted(self.out), "stats": self.evo.archive.stats(),
                 "best": best and {"id": best["id"], "fitness": best["fitness"]},
                 "reassigned": self.dispatcher.reassigned, "duplicates": self.dispatcher.duplicates,
                 "forged": self.dispatcher.forged, "last_forged": self.dispatcher.last_forged,

@@ -4,6 +4,12 @@ Iteration 0 evaluates the task's default interface, so every run is measured
 against it. Each iteration's randomness comes from ``(seed, iteration)`` and the
 archive is rebuilt from the stored candidates, so a resumed run continues where
 the killed one stopped and never evaluates a finished candidate again.
+
+:class:`Evolution` is driven through ``ask``/``tell``: ``ask`` gives the next candidate
+with the job that evaluates it (the keyword arguments of :func:`evaluate_job`), the
+scheduler runs the job wherever it likes (here, a pool of local workers, a ``sim`` node)
+and ``tell`` takes the result back. Its own ``run`` is the sequential scheduler;
+``limen.evolution.parallel`` and ``limen.evolution.distributed`` are the others.
 """
 
 from __future__ import annotations
@@ -17,6 +23,7 @@ from dataclasses import asdict, dataclass, field
 
 from limen import stop
 from limen.evolution.archive import Archive
+from limen.evolution.record import best_elite, is_elite, total_cost
 from limen.training.hacking import annotate
 from limen.mutators import MutationContext, MutationError, make_mutator
 from limen.safety.program import (Interface, Rejected, check_static, combine, exported,
@@ -24,6 +31,10 @@ from limen.safety.program import (Interface, Rejected, check_static, combine, ex
 from limen.safety.sandbox import Limits, Worker
 from limen.evolution.store import RunStore
 from limen.task import load_task, worker_env
+
+
+EVOLVE_MODES = ("joint", "reward", "obs")
+FITNESSES = ("final", "robust")
 
 
 @dataclass
@@ -53,6 +64,23 @@ class Settings:
     save_policies: bool = False  # keep each trained candidate's best policy in policies/<id>/
     fitness: str = "final"  # final (the paper's) | robust (min of final and 2x-budget success)
 
+    def __post_init__(self):
+        """The checks that need no task: a bad setting fails where it is made (the CLI,
+        the ROS node, a resumed run.json), before anything runs."""
+        if self.evolve not in EVOLVE_MODES:
+            raise ValueError(f"unknown evolve mode {self.evolve!r}: joint, reward or obs")
+        if self.fitness not in FITNESSES:
+            raise ValueError(f"unknown fitness {self.fitness!r}: final or robust")
+
+    def budget_on(self, task):
+        """The task's Budget with this run's overrides."""
+        return task.budget._replace(**self.budget)
+
+    def validate(self, task) -> None:
+        """The check that needs the task: its budget's cascade gate must be readable."""
+        if why := self.budget_on(task).gate_error(task):
+            raise ValueError(why)
+
 
 ROBUST_FACTOR = 2  # --fitness robust trains an archive entrant this many times as long
 
@@ -60,10 +88,12 @@ ROBUST_FACTOR = 2  # --fitness robust trains an archive entrant this many times 
 def evaluate_job(task: str, observation: str, reward: str, budget: dict, ppo: dict, seed: int,
                  progress=None, policy_dir: str | None = None, longer: dict | None = None) -> dict:
     """What the sandboxed worker runs for one candidate. ``longer`` (--fitness robust):
-    ``factor``, the archive as plain data (``Evolution._longer``) and ``seconds``."""
+    ``factor``, the archive as plain data and ``seconds`` (``Evolution.job``)."""
+    from limen.training import cpu_linalg
     from limen.training.evaluate import evaluate_interface
-    from limen.training.ppo import config_for
+    from limen.training.config import config_for
 
+    cpu_linalg.install()  # the worker's JAX work starts here (limen/training/cpu_linalg.py)
     t = load_task(task)
     cfg = config_for(t, **ppo)
     b = t.budget._replace(**budget)
@@ -77,7 +107,7 @@ def _go_on(budget, cfg, factor: float, obs_edges: list, reward_edges: list, cell
     """``evaluate_interface``'s ``go_on`` for a candidate that would enter the archive,
     where the learning rate is constant: the 2x training goes on from the 1x one, in the
     same job, with no second compile and no second 1x. None where it anneals."""
-    from limen.training.ppo import plan, prefix_checkpoint
+    from limen.training.plan import plan, prefix_checkpoint
 
     c = prefix_checkpoint(budget, budget.longer(factor), cfg)
     if c is None:
@@ -115,19 +145,11 @@ def _now() -> str:
     return dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")
 
 
-def _cost(record: dict) -> float:
-    return float(((record.get("meta") or {}).get("llm") or {}).get("cost_usd") or 0.0)
-
-
 def make_settings_mutator(s: Settings):
     from limen.mutators.clients import ClientSettings
 
     return make_mutator(s.mutator, client=ClientSettings(**s.llm), prompts=s.prompts,
                         prices=s.prices, replay=s.replay)
-
-
-def _elite(record: dict) -> bool:
-    return bool(record.get("ok")) and record.get("obs_dim") is not None
 
 
 def export_text(task, record: dict) -> str:
@@ -142,18 +164,53 @@ def export_text(task, record: dict) -> str:
     return exported(Interface(record["observation"], record["reward"]), header, task.constants)
 
 
+@dataclass
+class Candidate:
+    """A candidate between ``Evolution.ask`` and the ``tell`` that finishes it.
+
+    A scheduler runs ``job`` (the keyword arguments of :func:`evaluate_job`; :func:`run_job`
+    runs them in a sandboxed worker) and hands the result to ``Evolution.tell``. That
+    stores the record, or (--fitness robust, an archive entrant) gives the candidate back
+    with a follow-up job: its 2x-budget training. ``job`` is None once it is finished.
+    """
+
+    record: dict  # its candidates.jsonl line so far: id, iteration, parent, φ and R, note
+    job: dict | None  # what to run next; None: finished, ``record`` is stored
+    started: float  # time.time() when it was asked for: the record's "seconds" count here
+    first: dict | None = None  # --fitness robust: the 1x result, while ``job`` is the 2x
+
+    @property
+    def finished(self) -> bool:
+        return self.job is None
+
+    @property
+    def is_2x(self) -> bool:
+        """Whether ``job`` is the 2x-budget training of a --fitness robust entrant."""
+        return self.first is not None
+
+    @property
+    def job_id(self) -> str:
+        """A name for ``job``, unique in the run: the candidate's id, with ``-2x`` for
+        its 2x training."""
+        return f"{self.record['id']}-2x" if self.is_2x else self.record["id"]
+
+
 class Evolution:
+    """One run: its settings, run directory, archive and mutator.
+
+    A scheduler drives it so: ``resume()`` once; then, while ``ask()`` gives candidates,
+    run each one's ``job`` and ``tell`` the result, until ``tell`` returns it finished
+    (a --fitness robust entrant has a second job). Jobs may be out several at once and
+    come back in any order. ``ask``, ``tell`` and ``finish`` belong on one thread (they
+    parse programs and write the run directory); ``evaluate`` may run on others.
+    """
+
     def __init__(self, settings: Settings, store: RunStore, mutator=None, on_event=None,
                  worker: Worker | None = None):
         self.s = settings
         self.store = store
         self.task = load_task(settings.task)
-        if settings.evolve not in ("joint", "reward", "obs"):
-            raise ValueError(f"unknown evolve mode {settings.evolve!r}: joint, reward or obs")
-        if settings.fitness not in ("final", "robust"):
-            raise ValueError(f"unknown fitness {settings.fitness!r}: final or robust")
-        if why := self.task.budget._replace(**settings.budget).gate_error(self.task):
-            raise ValueError(why)
+        settings.validate(self.task)
         self.mutator = mutator or make_settings_mutator(settings)
         self.emit = on_event or (lambda kind, **data: None)
         self.streak = 0  # consecutive failed mutations in this process
@@ -161,7 +218,8 @@ class Evolution:
         self.worker = worker or self.new_worker()
         self.archive = Archive()
         self.records: list[dict] = []
-        self.trained: dict[str, dict] = {}  # 1x results taken up from pending/ on resume
+        self.todo: list[int] = []  # iterations ``ask`` has still to give (``resume``)
+        self._kept_1x: dict[str, dict] = {}  # 1x results taken up from pending/ on resume
 
     def new_worker(self, env: dict | None = None) -> Worker:
         """A sandboxed worker with the run's limits and the task's environment (+ ``env``)."""
@@ -189,15 +247,154 @@ class Evolution:
         self.records = self.store.load()
         for r in self.records:
             self.store.clear_pending(r["id"])  # left by a stop between the two writes
-            if _elite(r):
+            if is_elite(r):
                 self.archive.add(r)
 
+    def resume(self) -> list[int]:
+        """Load what the run directory holds; the iterations still to evaluate (those
+        ``ask`` gives, in order)."""
+        self.restore()
+        done = {r["iteration"] for r in self.records}
+        self.emit("resume", done=len(done), total=self.s.iterations + 1,
+                  torn=self.store.torn_lines, stats=self.archive.stats(), best=self.best(),
+                  cost=self.cost())
+        self.todo = [i for i in range(self.s.iterations + 1) if i not in done]
+        return list(self.todo)
+
     def cost(self) -> float:
-        return sum(_cost(r) for r in self.records)
+        return total_cost(self.records)
 
     def best(self) -> dict | None:
-        scored = [r for r in self.records if _elite(r)]
-        return max(scored, key=lambda r: (r["fitness"], -r["iteration"])) if scored else None
+        return best_elite(self.records)
+
+    # ---- ask/tell: what a scheduler drives
+
+    def asking(self) -> bool:
+        """Whether ``ask`` has a candidate to give: iterations are left and no stop rule
+        holds. The first time one does (cost limit, failed mutations), a "stop" event
+        says why and the iterations left are dropped."""
+        if self.todo and self.should_stop():
+            self.emit("stop", reason=self.stopped, cost=self.cost())
+            self.todo = []
+        return bool(self.todo)
+
+    def ask(self, iteration: int | None = None) -> Candidate | None:
+        """The next iteration's candidate, with the job that evaluates it; None once
+        ``asking`` is over. ``iteration`` names one instead (``step``; no stop rule).
+
+        It may come back finished, its record stored (a failed mutation, a program the
+        static checks reject), or with its 2x job (--fitness robust, resumed: its 1x was
+        kept in pending/); a scheduler just looks at ``job``."""
+        if iteration is None:
+            if not self.asking():
+                return None
+            iteration = self.todo.pop(0)
+        elif iteration in self.todo:
+            self.todo.remove(iteration)
+        started = time.time()
+        record, failed = self.propose(iteration)
+        if failed is None:
+            self.emit("start", id=record["id"], iteration=iteration, parent=record["parent"],
+                      note=record["note"])
+            failed = self.prepare(record)  # parsing stays on this thread
+        if failed is not None:  # told in place of a job's result: stored as it is
+            return self.tell(Candidate(record, None, started), failed)
+        candidate = Candidate(record, self.job(record), started)
+        kept = self._kept_1x.pop(record["id"], None)
+        return candidate if kept is None else self.tell(candidate, kept)
+
+    def job(self, record: dict) -> dict:
+        """The keyword arguments of :func:`evaluate_job` for ``record`` at the run's
+        budget: the job ``ask`` gives. For --fitness robust, ``longer`` holds the archive
+        as it stands, by which the worker decides alone whether to go on to 2x."""
+        policies = self.store.root / "policies" / record["id"]
+        return {**self._job_at(record, self.s.budget),
+                "policy_dir": str(policies) if self.s.save_policies else None,
+                "longer": self._longer() if self.s.fitness == "robust" else None}
+
+    def _job_at(self, record: dict, budget: dict) -> dict:
+        return {"task": self.s.task, "observation": record["observation"],
+                "reward": record["reward"], "budget": budget, "ppo": self.s.ppo,
+                "seed": self.s.seed}
+
+    def evaluate(self, candidate: Candidate, worker: Worker | None = None) -> dict:
+        """Run ``candidate.job`` in a sandboxed worker of this process (``worker``, else
+        the run's own) and return the result for ``tell``; its progress comes as "stage"
+        events. Safe off the calling thread: it neither parses (CPython's ast.parse is not
+        thread-safe) nor writes."""
+        cid = candidate.record["id"]
+        self.emit("stage", id=cid, stage="robust 2x" if candidate.is_2x else "queued")
+        return run_job(worker or self.worker, candidate.job,
+                       on_progress=lambda **m: self.emit("stage", id=cid, **m))
+
+    def tell(self, candidate: Candidate, result: dict, **about) -> Candidate:
+        """Take the result of ``candidate.job`` (``run_job``'s, wherever it ran) and
+        return the candidate: finished, its record stored (candidates.jsonl, archive,
+        best_interface.py, a "done" event), or with a next job to run and tell (--fitness
+        robust: an archive entrant's 2x training; its 1x waits in pending/ meanwhile).
+        ``about`` are fields the scheduler adds to the record, such as who evaluated it."""
+        if candidate.is_2x:
+            outcome = candidate.first
+            self._robust_end(outcome, annotate(result))
+        else:
+            outcome = result
+        outcome.update(seconds=time.time() - candidate.started, **about)
+        if not candidate.is_2x and self.s.fitness == "robust" and outcome.get("ok"):
+            twice = self._robust_start(candidate.record, outcome)
+            if twice is not None:
+                candidate.first, candidate.job = outcome, self._job_at(candidate.record, twice)
+                return candidate
+        self.finish(candidate.record, outcome)
+        candidate.job = None
+        return candidate
+
+    def finish(self, record: dict, result: dict) -> dict:
+        """Store ``record`` with ``result`` merged in: candidates.jsonl, the archive,
+        best_interface.py if it is the best, a "done" event. ``tell`` ends here; call it
+        only for a record whose result is final already (``limen ablate`` copies a trained
+        default into another run)."""
+        record.update(result)
+        annotate(record)
+        if record.get("reward_nodes") is None:
+            try:
+                record["reward_nodes"] = reward_node_count(record["reward"])
+            except SyntaxError:
+                pass
+        record["finished"] = _now()
+        self.store.append(record)
+        self.store.clear_pending(record["id"])
+        self.records.append(record)
+        status = self.archive.add(record) if is_elite(record) else "failed"
+        best = self.best()
+        if best is record:
+            self.store.write_best(export_text(self.task, record))
+        self.emit("done", record=record, status=status, stats=self.archive.stats(), best=best)
+        return record
+
+    # ---- the sequential scheduler
+
+    def step(self, iteration: int) -> dict:
+        """Evaluate ``iteration`` here, from its proposal to its stored record."""
+        candidate = self.ask(iteration)
+        while not candidate.finished:
+            candidate = self.tell(candidate, self.evaluate(candidate))
+        return candidate.record
+
+    def run(self) -> dict | None:
+        if self.s.devices or self.s.workers > 1:
+            from limen.evolution.parallel import run_parallel
+            return run_parallel(self)
+        self.resume()
+        try:
+            while True:
+                stop.check()
+                if not self.asking():
+                    break
+                self.worker.start()  # a fresh one warms up while the mutator proposes
+                self.step(self.todo[0])
+        finally:
+            self.worker.close()
+        return self.best()
 
     # ---- one candidate
 
@@ -212,33 +409,6 @@ class Evolution:
         self.store.write_code(record["id"], combine(interface, f"candidate {record['id']}"))
         return None
 
-    def _evaluate(self, record: dict, worker: Worker | None = None) -> dict:
-        rejected = self.prepare(record)
-        if rejected is not None:
-            return rejected
-        return self._run(record, worker)
-
-    def _run(self, record: dict, worker: Worker | None = None) -> dict:
-        """Train a prepared candidate in the worker (safe off the calling thread: no parsing,
-        CPython's ast.parse is not thread-safe; its one write is its own pending/ file)."""
-        self.emit("stage", id=record["id"], stage="queued")
-        worker = worker or self.worker
-        result = self.trained.pop(record["id"], None) or self._train(
-            record, worker, self.s.budget,
-            str(self.store.root / "policies" / record["id"]) if self.s.save_policies else None,
-            self._longer() if self.s.fitness == "robust" else None)
-        if self.s.fitness == "robust" and result.get("ok"):
-            self._robust(record, result, worker)
-        return result
-
-    def _train(self, record: dict, worker: Worker, budget: dict, policy_dir=None,
-               longer: dict | None = None) -> dict:
-        return run_job(worker, {
-            "task": self.s.task, "observation": record["observation"],
-            "reward": record["reward"], "budget": budget, "ppo": self.s.ppo,
-            "seed": self.s.seed, "policy_dir": policy_dir, "longer": longer},
-            on_progress=lambda **m: self.emit("stage", id=record["id"], **m))
-
     def _longer(self) -> dict:
         """What the worker needs to decide alone whether a candidate would enter the
         archive, and so go on to 2x (``evaluate_job``): the archive's bins and fitnesses."""
@@ -248,17 +418,11 @@ class Evolution:
                 "cells": [[i, j, e["fitness"]] for (i, j), e in a.cells.items()],
                 "seconds": 0.95 * self.s.seconds}
 
-    def _robust(self, record: dict, result: dict, worker: Worker) -> None:
-        """--fitness robust: the lower of the final success and the success of the same
-        seeds trained at 2x the budget; that second run only for a full-budget candidate
-        that would enter the archive (the others could not matter)."""
-        twice = self._robust_start(record, result)
-        if twice is not None:
-            self.emit("stage", id=record["id"], stage="robust 2x")
-            self._robust_end(result, annotate(self._train(record, worker, twice)))
-
     def _robust_start(self, record: dict, result: dict) -> dict | None:
-        """Where the learning rate is constant the worker went on to 2x in the same job
+        """--fitness robust, a 1x result in: the lower of the final success and the
+        success of the same seeds trained at 2x the budget; that second run only for a
+        full-budget candidate that would enter the archive (the others could not matter).
+        Where the learning rate is constant the worker went on to 2x in the same job
         (``continued``): finish with it. Else, or if that stopped (out of time, or the job
         was stopped), the budget of a 2x training from the start, for an entrant; its 1x
         is kept in pending/ meanwhile. Run again on its own result, it returns the same."""
@@ -275,7 +439,7 @@ class Evolution:
                                                "curves": result["curves"] + went_on["curves"]}))
         elif result.get("stage") == "full" and self.archive.improves(result):
             self.store.write_pending(record["id"], {"record": record, "trained": result})
-            return self.task.budget._replace(**self.s.budget).longer(ROBUST_FACTOR)._asdict()
+            return self.s.budget_on(self.task).longer(ROBUST_FACTOR)._asdict()
         return None
 
     def _robust_end(self, result: dict, second: dict) -> None:
@@ -289,31 +453,15 @@ class Evolution:
                       curves_2x=second["curves"],
                       fitness=min(result["fitness_final"], second["fitness"]))
 
-    def _finish(self, record: dict, result: dict) -> dict:
-        record.update(result)
-        annotate(record)
-        if record.get("reward_nodes") is None:
-            try:
-                record["reward_nodes"] = reward_node_count(record["reward"])
-            except SyntaxError:
-                pass
-        record["finished"] = _now()
-        self.store.append(record)
-        self.store.clear_pending(record["id"])
-        self.records.append(record)
-        status = self.archive.add(record) if _elite(record) else "failed"
-        best = self.best()
-        if best is record:
-            self.store.write_best(export_text(self.task, record))
-        self.emit("done", record=record, status=status, stats=self.archive.stats(), best=best)
-        return record
-
     def default_record(self) -> dict:
         return {"id": "c0000", "iteration": 0, "parent": None, "mutator": "default",
                 "note": "the task's default interface", "meta": {},
                 "observation": self.task.default_observation, "reward": self.task.default_reward}
 
-    def _context(self, iteration: int, rng: random.Random) -> MutationContext:
+    def context(self, iteration: int) -> MutationContext:
+        """What the mutator sees at ``iteration``: a parent, elites, recent failures, and
+        the iteration's own random stream (the same on every resume)."""
+        rng = random.Random(f"{self.s.seed}:{iteration}")
         if self.archive.cells:
             parent = self.archive.sample(rng)
         else:  # nothing trained yet (or everything failed): mutate the default
@@ -353,19 +501,18 @@ class Evolution:
                 "error": f"{type(e).__name__}: {e}", "trace": trace}
 
     def propose(self, iteration: int) -> tuple[dict, dict | None]:
-        """The candidate of one iteration, and a failure result if mutation failed.
-        ``step`` evaluates it here; a distributed driver evaluates it elsewhere."""
+        """The candidate of one iteration, and a failure result if mutation failed
+        (``ask`` goes on from here)."""
         cid = f"c{iteration:04d}"
         kept = self.store.pending(cid)
         if kept is not None:  # proposed (and maybe trained at 1x) before a stop
             if kept.get("trained"):
-                self.trained[cid] = kept["trained"]
+                self._kept_1x[cid] = kept["trained"]
             self.emit("stage", id=cid, stage="taken up from pending/")
             return kept["record"], None
         if iteration == 0:
             return self.default_record(), None
-        rng = random.Random(f"{self.s.seed}:{iteration}")
-        ctx = self._context(iteration, rng)
+        ctx = self.context(iteration)
         record = {"id": cid, "iteration": iteration, "parent": ctx.parent["id"],
                   "mutator": self.mutator.name}
         try:
@@ -389,40 +536,3 @@ class Evolution:
             self.stopped = (f"stopped at the cost limit: ${self.cost():.4f} spent of "
                             f"--max-cost ${self.s.max_cost:.4f}")
         return self.stopped
-
-    def step(self, iteration: int) -> dict:
-        t0 = time.time()
-        record, failed = self.propose(iteration)
-        if failed is not None:
-            return self._finish(record, failed)
-        self.emit("start", id=record["id"], iteration=iteration, parent=record["parent"],
-                  note=record["note"])
-        result = self._evaluate(record)
-        result["seconds"] = time.time() - t0
-        return self._finish(record, result)
-
-    def resume(self) -> list[int]:
-        """Load what the run directory holds; the iterations still to evaluate."""
-        self.restore()
-        done = {r["iteration"] for r in self.records}
-        self.emit("resume", done=len(done), total=self.s.iterations + 1,
-                  torn=self.store.torn_lines, stats=self.archive.stats(), best=self.best(),
-                  cost=self.cost())
-        return [i for i in range(self.s.iterations + 1) if i not in done]
-
-    def run(self) -> dict | None:
-        if self.s.devices or self.s.workers > 1:
-            from limen.evolution.parallel import run_parallel
-            return run_parallel(self)
-        todo = self.resume()
-        try:
-            for iteration in todo:
-                stop.check()
-                if self.should_stop():
-                    self.emit("stop", reason=self.stopped, cost=self.cost())
-                    break
-                self.worker.start()  # a fresh one warms up while the mutator proposes
-                self.step(iteration)
-        finally:
-            self.worker.close()
-        return self.best()

@@ -4,16 +4,16 @@ several CPU workers.
 
 The loop is the one several ROS ``sim`` nodes give (asynchronous MAP-Elites): whenever a
 worker is free, a candidate is proposed from the archive as it stands and sent to it;
-results are stored and inserted in the order they finish, by the same
-:class:`limen.evolution.evolve.Evolution` as ``limen evolve``, so run directory, resume and stop
-rules are unchanged. Only the worker threads wait on training; proposing, storing and
-inserting stay on the calling thread. Parallel runs are not replayable candidate for
-candidate: which parents exist when a candidate is proposed depends on timing.
+results are told back in the order they finish, to the same
+:class:`limen.evolution.evolve.Evolution` as ``limen evolve`` (its ``ask``/``tell``), so run
+directory, resume and stop rules are unchanged. Only the worker threads wait on training
+(``Evolution.evaluate``); asking and telling stay on the calling thread. Parallel runs
+are not replayable candidate for candidate: which parents exist when a candidate is
+proposed depends on timing.
 """
 
 from __future__ import annotations
 
-import time
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 
 
@@ -41,46 +41,36 @@ def worker_label(envs: list[dict], i: int):
 
 
 def run_parallel(evo) -> dict | None:
+    """Evaluate ``evo``'s candidates on its settings' workers, as many at once as there are
+    workers; the best record."""
     s = evo.s
     envs = worker_envs(s.devices, s.workers, evo.workers_per_device())
     workers = [evo.new_worker(env) for env in envs]
     for w in workers:
         w.start()  # each warms up while the first candidates are proposed
-    todo = evo.resume()
+    evo.resume()
     free = list(workers)
-    running = {}  # future -> (record, worker, t0)
+    running = {}  # future -> (candidate, worker)
     try:
         with ThreadPoolExecutor(len(workers)) as pool:
-            while todo or running:
-                while todo and free:
-                    if evo.should_stop():
-                        evo.emit("stop", reason=evo.stopped, cost=evo.cost())
-                        todo = []
-                        break
-                    iteration = todo.pop(0)
-                    t0 = time.time()
-                    record, failed = evo.propose(iteration)
-                    if failed is not None:
-                        evo._finish(record, failed)
-                        continue
-                    evo.emit("start", id=record["id"], iteration=iteration,
-                             parent=record["parent"], note=record["note"])
-                    rejected = evo.prepare(record)  # parsing stays on this thread
-                    if rejected is not None:
-                        rejected["seconds"] = time.time() - t0
-                        evo._finish(record, rejected)
-                        continue
-                    worker = free.pop()
-                    running[pool.submit(evo._run, record, worker)] = (record, worker, t0)
+
+            def submit(candidate, worker):
+                running[pool.submit(evo.evaluate, candidate, worker)] = (candidate, worker)
+
+            while True:
+                while free and (candidate := evo.ask()) is not None:
+                    if not candidate.finished:  # else a failure, stored already
+                        submit(candidate, free.pop())
                 if not running:
-                    continue
+                    break
                 finished, _ = wait(running, return_when=FIRST_COMPLETED)
                 for future in finished:
-                    record, worker, t0 = running.pop(future)
-                    result = future.result()
-                    result["seconds"] = time.time() - t0
-                    result["worker"] = worker_label(envs, workers.index(worker))
-                    evo._finish(record, result)
+                    candidate, worker = running.pop(future)
+                    label = worker_label(envs, workers.index(worker))
+                    candidate = evo.tell(candidate, future.result(), worker=label)
+                    if not candidate.finished:  # its 2x: on the worker that trained its 1x
+                        submit(candidate, worker)
+                        continue
                     worker.start()  # one that was stopped warms up again meanwhile
                     free.append(worker)
     finally:

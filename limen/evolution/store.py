@@ -115,6 +115,7 @@ def load_run(path: str | Path) -> dict:
     """A run's settings, its records (hacking annotated where older runs lack it), its
     archive and best elite: what ``limen show`` and ``limen report`` read."""
     from limen.evolution.archive import Archive
+    from limen.evolution.record import best_elite, is_elite
     from limen.training.hacking import annotate
 
     store = RunStore(path)
@@ -123,9 +124,8 @@ def load_run(path: str | Path) -> dict:
     records = [r if "hacking" in r else annotate(r) for r in store.load()]
     archive = Archive()
     for r in records:
-        if r.get("ok") and r.get("obs_dim") is not None:
+        if is_elite(r):
             archive.add(r)
-    scored = list(archive.cells.values())
-    best = max(scored, key=lambda r: (r["fitness"], -r["iteration"])) if scored else None
+    best = best_elite(archive.cells.values())
     return {"path": Path(path), "name": Path(path).name, "settings": store.settings(),
             "records": records, "archive": archive, "best": best}

@@ -9,6 +9,7 @@ from rich.live import Live
 from rich.table import Table
 
 from limen.evolution.archive import OBS_DIM_EDGES, REWARD_NODE_EDGES, Archive
+from limen.evolution.record import cost
 from limen.training.hacking import _mean, describe
 
 
@@ -66,7 +67,7 @@ class Progress:
             self.console.print(f"[yellow]{d['reason']}[/]")
         elif kind == "done":
             r = d["record"]
-            self.cost += float(((r.get("meta") or {}).get("llm") or {}).get("cost_usd") or 0)
+            self.cost += cost(r)
             self.best = d["best"]["fitness"] if d.get("best") else self.best
             if r.get("ok"):
                 seeds = " ".join(f"{s:.2f}" for s in r.get("per_seed", []))

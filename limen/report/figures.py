@@ -12,6 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
+from limen.evolution.record import cost  # noqa: E402
 from limen.report.display import _edges_labels  # noqa: E402
 from limen.training.hacking import _mean  # noqa: E402
 
@@ -109,8 +110,7 @@ def cost_and_time(records: list[dict]) -> str:
                  for r in records], color="tab:blue", alpha=0.7)
     ax.set(ylabel="seconds")
     _iterations(ax, records)
-    costs = [float(((r.get("meta") or {}).get("llm") or {}).get("cost_usd") or 0)
-             for r in records]
+    costs = [cost(r) for r in records]
     if any(costs):
         twin = ax.twinx()
         twin.plot(its, costs, color="tab:red", marker=".")

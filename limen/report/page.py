@@ -13,6 +13,7 @@ import html
 import json
 from pathlib import Path
 
+from limen.evolution.record import total_cost, trained_default
 from limen.report import figures
 from limen.training.hacking import describe
 from limen.evolution.store import load_run
@@ -63,16 +64,11 @@ def diff_html(old: str, new: str, old_name: str, new_name: str) -> str:
     return "<pre>" + ("\n".join(lines) or "(no change)") + "</pre>"
 
 
-def _cost(records) -> float:
-    return sum(float(((r.get("meta") or {}).get("llm") or {}).get("cost_usd") or 0)
-               for r in records)
-
-
 def summary(runs: list[dict]) -> str:
     rows = []
     for run in runs:
         recs, s = run["records"], run["settings"]
-        default = next((r for r in recs if r["iteration"] == 0 and r.get("ok")), None)
+        default = trained_default(recs)
         best = run["archive"].stats()["best"]
         seconds = sum(r.get("seconds") or 0 for r in recs)
         rows.append([_e(run["name"]), _e(s.get("task")), _e(s.get("mutator")),
@@ -81,7 +77,7 @@ def summary(runs: list[dict]) -> str:
                      f"{default['fitness']:.3f}" if default else "-",
                      f'<b class="best" data-run="{_e(run["name"])}">'
                      f'{"-" if best is None else format(best, ".3f")}</b>',
-                     f"${_cost(recs):.4f}", f"{seconds / 60:.1f}"])
+                     f"${total_cost(recs):.4f}", f"{seconds / 60:.1f}"])
     return _table(["run", "task", "mutator", "mode", "candidates", "failed", "default success",
                    "best success", "LLM cost", "minutes"], rows)
 

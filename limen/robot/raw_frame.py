@@ -1,6 +1,6 @@
 """One step's whole raw state as one message, for robots that can pack it: a Go1 step is
 15 messages field by field, and on a small CPU the per-message cost of ROS, not φ,
-limits the rate (bench/RESULTS.md). ``/limen/<task>/raw_frame`` is a
+limits the rate (results/README.md). ``/limen/<task>/raw_frame`` is a
 ``std_msgs/Float64MultiArray``: one layout dim per raw field in the task's order
 (label = the field's name, size = stride = its number of values), then the step stamp's
 dim (``limen.robot.stamps``); data = the fields' values row-major, as float64 (integer fields

@@ -37,7 +37,9 @@ def rollout_job(task: str, observation: str, reward: str, budget: dict, ppo: dic
     from limen.safety.program import Interface
     from limen.robot.rollout import rollout
     from limen.task import load_task
+    from limen.training import cpu_linalg
 
+    cpu_linalg.install()  # the worker's JAX work starts here (limen/training/cpu_linalg.py)
     say = progress or (lambda **kw: None)
     if not (Path(policy_dir) / "policy.json").is_file():
         say(stage="train")

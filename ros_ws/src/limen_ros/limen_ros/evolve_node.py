@@ -29,9 +29,33 @@ def trainer(task: str, ppo: str) -> tuple[dict, dict]:
         return overrides, {}
     if ppo == "ours":
         return {}, {}
-    from limen.training.ppo import preset_overrides
+    from limen.training.config import preset_overrides
     from limen.task import load_task
     return preset_overrides(load_task(task), ppo)
+
+
+def run_settings(p: dict, store, ppo: dict, budget: dict):
+    """The run's Settings: those it was started with (its iterations may change), else
+    the parameters'. ValueError for a bad one."""
+    from limen.evolution.evolve import Settings
+
+    if store.exists():
+        saved = store.settings()
+        saved.pop("created", None)
+        settings = Settings(**saved)
+        settings.iterations = p["iterations"]
+        if p["ppo"] != "ours" and ppo != settings.ppo:
+            raise SystemExit(f"evolve: ppo:={p['ppo']}: a resumed run keeps the trainer "
+                             f"it started with ({settings.ppo or 'ours'})")
+        return settings
+    llm = {k: p[k] for k in ("model", "base_url") if p[k]}
+    return Settings(task=p["task"], mutator=p["mutator"],
+                    iterations=p["iid"] or p["iterations"], seed=p["seed"],
+                    budget=budget, ppo=ppo, seconds=p["seconds"],
+                    memory_mb=p["memory_mb"], evolve=p["evolve"],
+                    iid=p["iid"] > 0, llm=llm,
+                    max_cost=p["max_cost"] if p["max_cost"] >= 0 else None,
+                    save_policies=p["save_policies"], fitness=p["fitness"])
 
 
 class Evolve(Node):
@@ -41,7 +65,7 @@ class Evolve(Node):
         jax.config.update("jax_platforms", "cpu")  # this process only keeps records
 
         from limen.evolution.distributed import Dispatcher, DistributedEvolution
-        from limen.evolution.evolve import Evolution, Settings
+        from limen.evolution.evolve import Evolution
         from limen.evolution.store import RunStore
 
         p = {name: self.declare_parameter(name, default).value for name, default in [
@@ -63,24 +87,8 @@ class Evolve(Node):
             ppo, preset_budget = trainer(task, p["ppo"])
         except ValueError as e:  # a preset the task lacks, bad JSON: say so, start nothing
             raise SystemExit(f"evolve: ppo:={p['ppo']}: {e}") from None
-        if store.exists():
-            saved = store.settings()
-            saved.pop("created", None)
-            settings = Settings(**saved)
-            settings.iterations = p["iterations"]
-            if p["ppo"] != "ours" and ppo != settings.ppo:
-                raise SystemExit(f"evolve: ppo:={p['ppo']}: a resumed run keeps the trainer "
-                                 f"it started with ({settings.ppo or 'ours'})")
-        else:
-            llm = {k: p[k] for k in ("model", "base_url") if p[k]}
-            settings = Settings(task=p["task"], mutator=p["mutator"],
-                                iterations=p["iid"] or p["iterations"], seed=p["seed"],
-                                budget={**preset_budget, **budget}, ppo=ppo, seconds=p["seconds"],
-                                memory_mb=p["memory_mb"], evolve=p["evolve"],
-                                iid=p["iid"] > 0, llm=llm,
-                                max_cost=p["max_cost"] if p["max_cost"] >= 0 else None,
-                                save_policies=p["save_policies"], fitness=p["fitness"])
         try:
+            settings = run_settings(p, store, ppo, {**preset_budget, **budget})
             evo = Evolution(settings, store, on_event=self._event)
         except ValueError as e:  # a bad setting or a missing API key: say so, start nothing
             raise SystemExit(f"evolve: {e}") from None
@@ -153,6 +161,9 @@ class Evolve(Node):
 
 
 def main(args=None):
+    from limen.training import cpu_linalg
+
+    cpu_linalg.install()  # before the node's JAX work (limen/training/cpu_linalg.py)
     return run(Evolve, args)
 
 
