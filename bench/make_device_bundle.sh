@@ -19,7 +19,7 @@ $py -m pip download -q --no-deps --python-version 3.12 --only-binary=:all: \
 $py - "$out/assets" <<'PY'
 import shutil, sys
 from pathlib import Path
-from limen_tasks._mujoco import menagerie_dir, playground_dir
+from limen.authoring.mujoco_assets import menagerie_dir, playground_dir
 dst = Path(sys.argv[1])
 for robot in ("unitree_go1", "franka_emika_panda"):
     src = menagerie_dir(robot)

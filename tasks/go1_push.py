@@ -12,22 +12,18 @@ Difference from the reference: ``info["push_force"]`` is the force being applied
 now (zero between pushes, as the paper's task text for the LLM says), where the
 reference kept the last push's vector. Push directions and sizes are drawn at reset
 (``sim["plan"]``), so a native MuJoCo rollout replays the same episode.
-
-The model is Playground's ``scene_mjx_feetonly_flat_terrain.xml`` (feet-floor
-contacts only) with the menagerie Go1; MJX runs it with ``impl="jax"``.
 """
-
-from __future__ import annotations
 
 import math
 
-import numpy as np
+import jax
+import jax.numpy as jnp
 
-from limen_tasks import _mujoco as mj
+from limen.authoring import mujoco as mj
+from limen.task import Budget
 
 TASK_NAME = "go1-push"
 CTRL_DT, SIM_DT = 0.02, 0.004
-N_SUBSTEPS = round(CTRL_DT / SIM_DT)
 KP, KD = 35.0, 0.5
 ACTION_SCALE = 0.5
 PUSH_INTERVAL, PUSH_DURATION = 75, 5
@@ -38,19 +34,14 @@ FALLEN_UP_Z = 0.3
 SUCCESS_DIST = 0.10
 N_PUSHES = MAX_STEPS // PUSH_INTERVAL  # pushes start at steps 75, 150, ..., 450
 
-RAW_FIELDS = {  # name -> shape of one step's raw record (also state.data / state.info)
-    "qpos": (19,), "qvel": (18,), "ctrl": (12,), "actuator_force": (12,),
+RAW_FIELDS = {  # name -> shape of state.info's entries in a raw record (after state.data's)
     "gyro": (3,), "gravity": (3,), "local_linvel": (3,), "upvector": (3,),
     "pos_xy": (2,), "height": (), "heading": (), "push_force": (3,), "last_act": (12,),
     "step_count": ((), "int32"),  # an int on the wire (Int32MultiArray): phi must know
     "push_count": (), "cum_pos_error": (),
 }
 
-STATE_DOC = """\
-## The state your functions receive (Unitree Go1, MuJoCo MJX)
-`state.data` (simulator arrays) and `state.info` (pre-computed readings), JAX arrays:
-| field | shape | meaning |
-|---|---|---|
+STATE_DOC = mj.doc_head("Unitree Go1") + """\
 | `state.data.qpos` | (19,) | [x, y, z, qw, qx, qy, qz, 12 joint angles] (legs FR, FL, RR, RL x hip, thigh, calf) |
 | `state.data.qvel` | (18,) | [vx, vy, vz (world), wx, wy, wz (body), 12 joint velocities] |
 | `state.data.ctrl` | (12,) | current PD joint targets = DEFAULT_POSE + ACTION_SCALE * action |
@@ -72,10 +63,6 @@ Actions: 12 continuous values in [-1, 1] (clipped), joint offsets from DEFAULT_P
 Constants defined for you: DEFAULT_POSE (12,), ACTION_SCALE, CTRL_DT = 0.02, MAX_STEPS,
 PUSH_INTERVAL, PUSH_DURATION, STANDING_HEIGHT, SUCCESS_DIST = 0.1.
 Success: not fallen for all 500 steps and mean |pos_xy| < 0.1 m.
-Write `get_observation(state)` -> 1-D float32 array (at most 512 values) and
-`compute_reward(state, action, next_state)` -> float32 scalar, with `jax` and `jax.numpy as jnp`
-only: no Python `if`/`while` on array values (use `jnp.where`), no numpy, no I/O.
-Read only `state.data` and `state.info` (the same fields exist on the robot).
 """
 
 # The raw proprioceptive state (52 values), as the reference environment observes.
@@ -110,12 +97,10 @@ def compute_reward(state, action, next_state):
     return jnp.where(upright & near, 1.0, 0.0)
 '''
 
-# Hints for the offline mutator (limen/mutators/mujoco_genes.py): the features φ may
-# concatenate, name -> (size, expression over `state`), and the reward terms R may sum,
-# name -> (starting weight, expression over state, action, next_state, or a potential
-# over `s`). The first ten features in order are the default φ. The state carries no
-# history beyond last_act and the running sums (cum_pos_error, push_count), so there
-# are no stacked-history features: φ reads one state.
+# Hints for the offline mutator (limen/mutators/mujoco_genes.py): features φ may concatenate
+# (name -> size, expression) and reward terms R may sum (name -> weight, expression or
+# potential); the first ten features are the default φ. φ reads one state, which keeps no
+# history beyond last_act and the running sums, so there are no stacked-history features.
 _I, _N = 'state.info', 'next_state.info'
 _UP = f'({_N}["upvector"][2] >= 0.3)'  # not fallen (FALLEN_UP_Z)
 _ACT = 'jnp.clip(action, -1.0, 1.0)'
@@ -188,52 +173,18 @@ def push_phase(info):
     angle = 2.0 * jnp.pi * (info["step_count"] % PUSH_INTERVAL) / PUSH_INTERVAL
     return jnp.stack([jnp.sin(angle), jnp.cos(angle)])
 ''',
-    "gamma": 0.97,  # the task's PPO discount
 }
 
 
 def load_model():
-    """The Go1 MjModel with the task's timestep and PD gains."""
-    pg, go1 = mj.playground_dir(), mj.menagerie_dir("unitree_go1")
-    xmls = pg / "locomotion" / "go1" / "xmls"
-    model = mj.load_model(xmls / "scene_mjx_feetonly_flat_terrain.xml",
-                          [(xmls, "*.xml"), (xmls / "assets", "*"), (go1, "*.xml"),
-                           (go1 / "assets", "*")])
-    model.opt.timestep = SIM_DT
+    """Playground's scene with feet-floor contacts only and the menagerie Go1, with the
+    task's PD gains (MJX runs it with ``impl="jax"``)."""
+    model = mj.playground_model("locomotion/go1/xmls", "scene_mjx_feetonly_flat_terrain.xml",
+                                "unitree_go1")
     model.opt.ccd_iterations = 20  # as Playground's Go1 environments set it
     model.dof_damping[6:] = KD
-    model.actuator_gainprm[:, 0] = KP
-    model.actuator_biasprm[:, 1] = -KP
+    model.actuator_gainprm[:, 0], model.actuator_biasprm[:, 1] = KP, -KP
     return model
-
-
-class _Model:
-    """Indices and constants read once from the MjModel."""
-
-    def __init__(self, model):
-        home = model.keyframe("home").qpos.copy()
-        self.home = home
-        self.default_pose = home[7:].copy()
-        self.torso = model.body("trunk").id
-        self.imu = model.site("imu").id
-        self.sensors = mj.sensor_slices(model, ("gyro", "local_linvel", "upvector"))
-        self.origin = home[:2].copy()
-
-
-def _readings(d, ix: _Model, xp):
-    """The info readings of data ``d`` (MjData or mjx.Data; xp numpy or jax.numpy)."""
-    s = d.sensordata
-    qpos = d.qpos
-    pos_xy = qpos[0:2] - ix.origin
-    return {
-        "gyro": s[ix.sensors["gyro"]],
-        "gravity": d.site_xmat[ix.imu].reshape(3, 3).T @ xp.array([0.0, 0.0, -1.0]),
-        "local_linvel": s[ix.sensors["local_linvel"]],
-        "upvector": s[ix.sensors["upvector"]],
-        "pos_xy": pos_xy,
-        "height": qpos[2],
-        "heading": mj.yaw(qpos[3:7], xp),
-    }
 
 
 def _push(step_count, plan, prev, xp):
@@ -246,165 +197,76 @@ def _push(step_count, plan, prev, xp):
     return force, prev + starts
 
 
-def make(max_steps: int = MAX_STEPS, budget=None):
-    """Build the task (``max_steps`` below 500 only for tests)."""
-    import jax
-    import jax.numpy as jnp
+class Go1(mj.Hooks):
+    """PD targets around the home pose, pushes on the trunk, a fall when tipped over."""
 
-    from limen.task import Budget, EnvStep, Task
+    sensors = ("gyro", "local_linvel", "upvector")
 
-    _, mjx = mj.require_mujoco()
-    mujoco = mj.require_mujoco()[0]
-    model = load_model()
-    ix = _Model(model)
-    mjx_model = mjx.put_model(model, impl="jax")
-    d0 = mujoco.MjData(model)
-    d0.qpos[:], d0.ctrl[:] = ix.home, ix.default_pose
-    mujoco.mj_forward(model, d0)
-    template = jax.tree.map(jnp.asarray, mjx.put_data(model, d0, impl="jax"))
-    template_info = {k: jnp.asarray(v, jnp.float32) for k, v in _readings(d0, ix, np).items()}
-    default_pose = jnp.asarray(ix.default_pose, jnp.float32)
-    torso = ix.torso
+    def __init__(self, model):
+        super().__init__(model)
+        home = model.keyframe("home").qpos.copy()
+        self.default_pose, self.origin, self.standing = home[7:], home[:2], float(home[2])
+        self.torso, self.imu = model.body("trunk").id, model.site("imu").id
 
-    def reset(key):
+    def randomise(self, key, d):
         k_dir, k_mag = jax.random.split(key)
         angle = jax.random.uniform(k_dir, (N_PUSHES,), minval=0.0, maxval=2 * math.pi)
         size = jax.random.uniform(k_mag, (N_PUSHES,), minval=PUSH_MIN, maxval=PUSH_MAX)
         plan = jnp.stack([jnp.cos(angle), jnp.sin(angle), jnp.full_like(angle, PUSH_UP)],
                          -1) * size[:, None]
-        info = {**template_info, "push_force": jnp.zeros(3), "last_act": jnp.zeros(12),
-                "step_count": jnp.array(0, jnp.int32), "push_count": jnp.array(0.0, jnp.float32),
-                "cum_pos_error": jnp.array(0.0, jnp.float32)}
-        return mj.State(mj.data_view(template), info, {"data": template, "plan": plan})
+        return d, {"plan": plan}, {}
 
-    def step(key, state, action):
-        del key  # the episode's randomness was drawn at reset
-        action = jnp.clip(action, -1.0, 1.0)
-        info = state.info
-        step_count = info["step_count"] + 1
-        force, push_count = _push(step_count, state.sim["plan"], info["push_count"], jnp)
-        d = state.sim["data"]
-        d = d.replace(xfrc_applied=jnp.zeros_like(d.xfrc_applied).at[torso, :3].set(force))
-        d = d.replace(ctrl=default_pose + ACTION_SCALE * action)
-        d = jax.lax.fori_loop(0, N_SUBSTEPS, lambda _, x: mjx.step(mjx_model, x), d)
-        read = _readings(d, ix, jnp)
-        dist = jnp.linalg.norm(read["pos_xy"])
-        info = {**read, "push_force": force, "last_act": action, "step_count": step_count,
-                "push_count": push_count, "cum_pos_error": info["cum_pos_error"] + dist}
-        fell = read["upvector"][2] < FALLEN_UP_Z
-        nxt = mj.State(mj.data_view(d), info, {"data": d, "plan": state.sim["plan"]})
-        done = fell | (step_count >= max_steps)
-        return EnvStep(nxt, done, fell, jnp.stack([dist, fell.astype(jnp.float32)]))
+    def control(self, action, prev, xp):
+        return self.default_pose + ACTION_SCALE * action
 
-    def success(metric_sum, length, last):
-        return (length >= max_steps) & (last[1] == 0) & (metric_sum[0] / length < SUCCESS_DIST)
+    def forces(self, count, prev, xp):
+        force, pushes = _push(count, prev.sim["plan"], prev.info["push_count"], xp)
+        return {"xfrc_applied": (self.torso, force)}, {"push_force": force, "push_count": pushes}
 
-    def step_success(metric_sum, length, last):  # the reference's per-step "success" metric
-        return (last[1] == 0) & (metric_sum[0] / length < SUCCESS_DIST)
+    def readings(self, d, now, xp):  # besides the sensors
+        return {"gravity": d.site_xmat[self.imu].reshape(3, 3).T @ xp.array([0.0, 0.0, -1.0]),
+                "pos_xy": d.qpos[0:2] - self.origin, "height": d.qpos[2],
+                "heading": mj.yaw(d.qpos[3:7], xp)}
 
-    def success_from_raw(raw: dict) -> bool:
-        return score_raw(raw)["success"]
+    def carry(self, prev, info, action, xp):
+        dist = xp.linalg.norm(info["pos_xy"])
+        return {"last_act": action, "cum_pos_error": prev.info["cum_pos_error"] + dist}
 
-    def score_raw(raw: dict) -> dict:
-        """Success from a recorded trajectory: ``raw[k]`` is (T+1, ...), states 0..T."""
-        dist = np.linalg.norm(np.asarray(raw["pos_xy"])[1:], axis=-1)
-        up = np.asarray(raw["upvector"])[1:, 2]
-        steps = len(dist)
-        survived = steps >= max_steps and bool(np.all(up >= FALLEN_UP_Z))
-        mean = float(dist.mean()) if steps else float("inf")
-        return {"success": bool(survived and mean < SUCCESS_DIST), "mean_dist": mean,
-                "steps": steps, "survived": survived}
+    def failed(self, info, xp):
+        return info["upvector"][2] < FALLEN_UP_Z
 
-    def native():
-        return NativeGo1(load_model(), max_steps)
+    def metric(self, info, failed, xp):
+        return xp.stack([xp.linalg.norm(info["pos_xy"]), failed.astype(xp.float32)])
 
-    constants = {"DEFAULT_POSE": default_pose, "ACTION_SCALE": ACTION_SCALE, "CTRL_DT": CTRL_DT,
-                 "MAX_STEPS": max_steps, "PUSH_INTERVAL": PUSH_INTERVAL,
-                 "PUSH_DURATION": PUSH_DURATION, "STANDING_HEIGHT": float(ix.home[2]),
-                 "SUCCESS_DIST": SUCCESS_DIST}
-    return Task(
-        name=TASK_NAME,
+
+def make(max_steps: int = MAX_STEPS, budget=None):
+    """Build the task (``max_steps`` below 500 only for tests)."""
+    go1 = Go1(load_model())
+    return mj.mujoco_task(
+        go1, name=TASK_NAME, ctrl_dt=CTRL_DT, sim_dt=SIM_DT, max_steps=max_steps,
         description=("Go1 quadruped: stand at the origin through 150-400 N pushes every 1.5 s; "
                      "success = survive 500 steps with mean distance from the origin < 10 cm."),
-        state_doc=STATE_DOC,
-        default_observation=DEFAULT_OBSERVATION,
-        default_reward=DEFAULT_REWARD,
-        reset=reset,
-        step=step,
-        success=success,
-        num_actions=None,
-        action_dim=int(model.nu),
-        max_steps=max_steps,
+        state_doc=STATE_DOC, default_observation=DEFAULT_OBSERVATION,
+        default_reward=DEFAULT_REWARD, raw_fields=RAW_FIELDS, offline=OFFLINE, metric_size=2,
+        error_name="mean_dist",  # eval_error, distance from the origin (m): moves before success
+        step_success=lambda total, n, last: (last[1] == 0) & (total[0] / n < SUCCESS_DIST),
+        constants={"DEFAULT_POSE": jnp.asarray(go1.default_pose, jnp.float32),
+                   "ACTION_SCALE": ACTION_SCALE, "PUSH_INTERVAL": PUSH_INTERVAL,
+                   "PUSH_DURATION": PUSH_DURATION, "STANDING_HEIGHT": go1.standing,
+                   "SUCCESS_DIST": SUCCESS_DIST},
         # Reference (configs/go1_push_recovery.yaml): 4096 envs, cascade 6 M, full 30 M steps,
-        # 3 seeds, cascade threshold 0.01; unroll 20, 32 minibatches, 4 epochs. Our gate is
-        # later and reads episode length: under our trainer every candidate of the first
-        # ungated run (results/runs/go1-push) had success 0 at 6 M, the best (0.885 at 30 M)
-        # included, and at 12 M they all survived >= 158 of 500 steps (results/README.md).
+        # 3 seeds, threshold 0.01. Our gate is later and reads episode length: in the first
+        # ungated run every candidate had success 0 at 6 M, the best (0.885 at 30 M) included,
+        # and at 12 M all survived >= 158 of 500 steps (results/README.md, runs/go1-push).
         budget=budget or Budget(cascade_steps=12_000_000, full_steps=30_000_000,
                                 cascade_metric="eval_length", cascade_threshold=130.0,
                                 seeds=3, num_envs=4096, num_steps=20,
                                 eval_episodes=64, chunks=10),
-        metric_size=2,
-        constants=constants,
-        family="mujoco",
-        offline=OFFLINE,
-        simulator=(model, mjx_model),
-        ppo={"lr": 3e-4, "gamma": 0.97, "gae_lambda": 0.95, "ent_coef": 0.01,
-             "max_grad_norm": 1.0, "update_epochs": 4, "num_minibatches": 32,
-             "hidden": (512, 256, 128), "activation": "swish", "anneal_lr": False},
         # configs/go1_push_recovery.yaml lines 14-43 (training)
-        presets={"paper": mj.brax_paper_preset(
-            lr=3e-4, ent_coef=0.01, max_grad_norm=1.0, num_envs=4096, unroll=20,
-            batch_size=256, num_minibatches=32, epochs=4, policy=(512, 256, 128),
-            value=(512, 256, 128), num_evals=20)},
-        step_success=step_success,
-        # mean distance from the origin, m: the eval_error curve, which moves before success does
-        episode_error=lambda metric_sum, length: metric_sum[0] / length,
-        raw_fields=RAW_FIELDS,
-        state_from_raw=mj.state_from_raw,
-        raw_from_state=mj.flatten_raw,
-        success_from_raw=success_from_raw,
-        score_raw=score_raw,
-        native=native,
+        **mj.brax_training(lr=3e-4, ent_coef=0.01, max_grad_norm=1.0, num_envs=4096, unroll=20,
+                           batch_size=256, num_minibatches=32, epochs=4,
+                           policy=(512, 256, 128), value=(512, 256, 128), num_evals=20),
     )
 
 
-class NativeGo1(mj.NativeSim):
-    """go1-push in plain MuJoCo: same push plan, same control, float64."""
-
-    def __init__(self, model, max_steps: int = MAX_STEPS):
-        super().__init__(model, max_steps)
-        self.ix = _Model(model)
-
-    def reset(self, state) -> dict:
-        self.load(state)
-        self.plan = np.asarray(state.sim["plan"], np.float64)
-        self.info = {k: np.asarray(v) for k, v in state.info.items()}
-        return self.raw()
-
-    def step(self, action) -> tuple[dict, bool]:
-        """Apply one action; the next raw record and whether the episode is over."""
-        action = np.clip(np.asarray(action, np.float64), -1.0, 1.0)
-        step_count = int(self.info["step_count"]) + 1
-        force, push_count = _push(step_count, self.plan, float(self.info["push_count"]), np)
-        self.data.xfrc_applied[:] = 0.0
-        self.data.xfrc_applied[self.ix.torso, :3] = force
-        self.substeps(self.ix.default_pose + ACTION_SCALE * action, N_SUBSTEPS)
-        read = _readings(self.data, self.ix, np)
-        dist = float(np.linalg.norm(read["pos_xy"]))
-        # np.array copies: sensordata slices are views that the next mj_step overwrites
-        self.info = {**{k: np.array(v, np.float64) for k, v in read.items()},
-                     "push_force": np.asarray(force, np.float64), "last_act": action,
-                     "step_count": np.int32(step_count), "push_count": np.float64(push_count),
-                     "cum_pos_error": np.float64(self.info["cum_pos_error"] + dist)}
-        fell = read["upvector"][2] < FALLEN_UP_Z
-        return self.raw(), bool(fell or step_count >= self.max_steps)
-
-
-def __getattr__(name):
-    # Built on first use, so listing tasks needs neither MuJoCo nor a model load.
-    if name == "TASK":
-        global TASK
-        TASK = make()
-        return TASK
-    raise AttributeError(name)
+__getattr__ = mj.lazy_task(make)

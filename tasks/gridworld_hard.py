@@ -5,8 +5,8 @@ ball and an orange square, whose rule makes a useless grey star)."""
 from xminigrid.core.goals import TileNearGoal
 from xminigrid.core.rules import AgentHoldRule, TileNearRule
 
+from limen.authoring.gridworld import tile, xland_task
 from limen.task import Budget
-from limen_tasks._xland import tile, xland_task
 
 TASK = xland_task(
     name="gridworld-hard",

@@ -2,8 +2,8 @@
 
 from xminigrid.core.goals import TileNearGoal
 
+from limen.authoring.gridworld import tile, xland_task
 from limen.task import Budget
-from limen_tasks._xland import tile, xland_task
 
 TASK = xland_task(
     name="gridworld-medium",

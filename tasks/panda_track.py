@@ -9,22 +9,17 @@ steps (10 s). The target at time t = step_count x 0.02 s is
 with fx, fy ~ U[1, 3], fz ~ U[0.8, 2], px, py ~ U[0, 2 pi] drawn at reset.
 The episode ends early only if the simulation produces NaN. Success: mean gripper-
 to-target distance over the 500 steps < 2 cm.
-
-The model is Playground's ``mjx_single_cube.xml`` (the menagerie Panda with a cube
-that this task leaves alone, so qpos is 16 long as in the paper); MJX, ``impl="jax"``.
 """
-
-from __future__ import annotations
 
 import math
 
-import numpy as np
+import jax
 
-from limen_tasks import _mujoco as mj
+from limen.authoring import mujoco as mj
+from limen.task import Budget
 
 TASK_NAME = "panda-track"
 CTRL_DT, SIM_DT = 0.02, 0.005
-N_SUBSTEPS = round(CTRL_DT / SIM_DT)
 ACTION_SCALE = 0.04
 MAX_STEPS = 500
 TARGET_SPEED, TARGET_RADIUS = 0.35, 0.10
@@ -34,8 +29,7 @@ FREQ_XY, FREQ_Z, PHASE = (1.0, 3.0), (0.8, 2.0), (0.0, 2 * math.pi)
 SUCCESS_DIST = 0.02
 TRAJ_KEYS = ("freq_x", "freq_y", "freq_z", "phase_x", "phase_y")
 
-RAW_FIELDS = {  # name -> shape of one step's raw record (also state.data / state.info)
-    "qpos": (16,), "qvel": (15,), "ctrl": (8,), "actuator_force": (8,),
+RAW_FIELDS = {  # name -> shape of state.info's entries in a raw record (after state.data's)
     "target_pos": (3,), "target_vel": (3,), "gripper_pos": (3,), "gripper_target_dist": (),
     "step_count": (), "time": (), "prev_ctrl": (8,),
     "traj_params": (5,),  # freq_x, freq_y, freq_z, phase_x, phase_y (a dict in state.info)
@@ -43,11 +37,7 @@ RAW_FIELDS = {  # name -> shape of one step's raw record (also state.data / stat
 }
 NESTED = {"traj_params": TRAJ_KEYS}
 
-STATE_DOC = """\
-## The state your functions receive (Franka Emika Panda, MuJoCo MJX)
-`state.data` (simulator arrays) and `state.info` (pre-computed values), JAX arrays:
-| field | shape | meaning |
-|---|---|---|
+STATE_DOC = mj.doc_head("Franka Emika Panda", info="values") + """\
 | `state.data.qpos` | (16,) | 7 arm joint angles, 2 finger positions, 7 cube pose (unused) |
 | `state.data.qvel` | (15,) | 7 arm joint velocities, 2 finger, 6 cube (unused) |
 | `state.data.ctrl` | (8,) | joint position targets (7 arm + gripper) |
@@ -68,10 +58,6 @@ Target: x = TARGET_CENTER[0] + 0.10 sin(0.35 freq_x t + phase_x), y = 0.10 sin(0
 Constants defined for you: CTRL_DT = 0.02, ACTION_SCALE = 0.04, MAX_STEPS = 500,
 TARGET_SPEED = 0.35, TARGET_RADIUS = 0.1, TARGET_CENTER (3,), SUCCESS_DIST = 0.02.
 Success: mean gripper-target distance over the episode < 0.02 m.
-Write `get_observation(state)` -> 1-D float32 array (at most 512 values) and
-`compute_reward(state, action, next_state)` -> float32 scalar, with `jax` and `jax.numpy as jnp`
-only: no Python `if`/`while` on array values (use `jnp.where`), no numpy, no I/O.
-Read only `state.data` and `state.info` (the same fields exist on the robot).
 """
 
 DEFAULT_OBSERVATION = '''\
@@ -96,12 +82,10 @@ def compute_reward(state, action, next_state):
     return jnp.where(next_state.info["gripper_target_dist"] < SUCCESS_DIST, 1.0, 0.0)
 '''
 
-# Hints for the offline mutator (limen/mutators/mujoco_genes.py): features φ may
-# concatenate, name -> (size, expression over `state`), and reward terms R may sum,
-# name -> (starting weight, expression over state, action, next_state, or a potential
-# over `s`). The first four features in order are the default φ. The gripper's
-# velocity is not in one state (φ reads one state), so it is only a reward term, by
-# finite difference over the transition.
+# Hints for the offline mutator (limen/mutators/mujoco_genes.py): features φ may concatenate
+# (name -> size, expression) and reward terms R may sum (name -> weight, expression or
+# potential); the first four features are the default φ. The gripper's velocity is not in
+# one state, so it is only a reward term, by finite difference over the transition.
 _I, _N = 'state.info', 'next_state.info'
 _D = f'{_N}["gripper_target_dist"]'
 _ACT = 'jnp.clip(action, -1.0, 1.0)'
@@ -177,17 +161,14 @@ def offline_hints(joint_lo, joint_hi) -> dict:
         "default": {"obs": ["joint_pos", "joint_vel", "gripper_pos", "target_pos"],
                     "reward": {"success": 1.0}},
         "helpers": helpers,
-        "gamma": 0.97,  # the task's PPO discount
     }
 
 
 def load_model():
-    pg, panda = mj.playground_dir(), mj.menagerie_dir("franka_emika_panda")
-    xmls = pg / "manipulation" / "franka_emika_panda" / "xmls"
-    model = mj.load_model(xmls / "mjx_single_cube.xml",
-                          [(xmls, "*.xml"), (panda, "*.xml"), (panda / "assets", "*")])
-    model.opt.timestep = SIM_DT
-    return model
+    """Playground's scene of the menagerie Panda and a cube that this task leaves alone (so
+    qpos is 16 long, as in the paper); MJX runs it with ``impl="jax"``."""
+    return mj.playground_model("manipulation/franka_emika_panda/xmls", "mjx_single_cube.xml",
+                               "franka_emika_panda")
 
 
 def target(t, p, xp):
@@ -203,175 +184,67 @@ def target(t, p, xp):
     return pos, vel
 
 
-class _Model:
+class Panda(mj.Hooks):
+    """Joint targets moved by the actions; the mocap target moved along its trajectory."""
+
     def __init__(self, model):
-        key = model.keyframe("home")
-        self.home, self.home_ctrl = key.qpos.copy(), key.ctrl.copy()
+        super().__init__(model)
         self.gripper = model.site("gripper").id
         self.mocap = int(model.body("mocap_target").mocapid[0])
         self.lo, self.hi = model.actuator_ctrlrange.T.copy()
 
-
-def make(max_steps: int = MAX_STEPS, budget=None):
-    import jax
-    import jax.numpy as jnp
-
-    from limen.task import Budget, EnvStep, Task
-
-    mujoco, mjx = mj.require_mujoco()
-    model = load_model()
-    ix = _Model(model)
-    mjx_model = mjx.put_model(model, impl="jax")
-    d0 = mujoco.MjData(model)
-    d0.qpos[:], d0.ctrl[:] = ix.home, ix.home_ctrl
-    mujoco.mj_forward(model, d0)
-    template = jax.tree.map(jnp.asarray, mjx.put_data(model, d0, impl="jax"))
-    lo, hi = jnp.asarray(ix.lo, jnp.float32), jnp.asarray(ix.hi, jnp.float32)
-    f32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
-
-    def info_for(d, params, step_count, prev_ctrl, cum, n):
-        t = step_count * CTRL_DT
-        pos, vel = target(t, params, jnp)
-        grip = d.site_xpos[ix.gripper]
-        dist = jnp.linalg.norm(grip - pos)
-        return {"target_pos": pos, "target_vel": vel, "gripper_pos": grip,
-                "gripper_target_dist": dist, "step_count": f32(step_count), "time": f32(t),
-                "prev_ctrl": prev_ctrl, "traj_params": params,
-                "cumulative_tracking_error": f32(cum), "tracking_steps": f32(n)}, dist
-
-    def reset(key):
-        ks = jax.random.split(key, 5)
+    def randomise(self, key, d):
         bounds = (FREQ_XY, FREQ_XY, FREQ_Z, PHASE, PHASE)
         params = {name: jax.random.uniform(k, (), minval=a, maxval=b)
-                  for name, k, (a, b) in zip(TRAJ_KEYS, ks, bounds)}
-        pos, _ = target(0.0, params, jnp)
-        d = template.replace(mocap_pos=template.mocap_pos.at[ix.mocap].set(pos))
-        info, _ = info_for(d, params, 0.0, template.ctrl, 0.0, 0.0)
-        return mj.State(mj.data_view(d), info, {"data": d})
+                  for name, k, (a, b) in zip(TRAJ_KEYS, jax.random.split(key, 5), bounds)}
+        return d, {}, {"traj_params": params, "prev_ctrl": d.ctrl}
 
-    def step(key, state, action):
-        del key
-        action = jnp.clip(action, -1.0, 1.0)
-        d = state.sim["data"]
-        prev = d.ctrl
-        d = d.replace(ctrl=jnp.clip(prev + ACTION_SCALE * action, lo, hi))
-        d = jax.lax.fori_loop(0, N_SUBSTEPS, lambda _, x: mjx.step(mjx_model, x), d)
-        step_count = state.info["step_count"] + 1.0
-        pos, _ = target(step_count * CTRL_DT, state.info["traj_params"], jnp)
-        d = d.replace(mocap_pos=d.mocap_pos.at[ix.mocap].set(pos))
-        info, dist = info_for(d, state.info["traj_params"], step_count, prev,
-                              state.info["cumulative_tracking_error"], 0.0)
-        info["cumulative_tracking_error"] = info["cumulative_tracking_error"] + dist
-        info["tracking_steps"] = state.info["tracking_steps"] + 1.0
-        bad = jnp.any(jnp.isnan(d.qpos)) | jnp.any(jnp.isnan(d.qvel))
-        done = bad | (step_count >= max_steps)
-        nxt = mj.State(mj.data_view(d), info, {"data": d})
-        return EnvStep(nxt, done, bad, jnp.stack([jnp.where(bad, 1.0, dist)]))
+    def control(self, action, prev, xp):
+        return xp.clip(prev.data.ctrl + ACTION_SCALE * action, self.lo, self.hi)
 
-    def success(metric_sum, length, last):
-        return (length >= max_steps) & (metric_sum[0] / length < SUCCESS_DIST)
+    def targets(self, count, prev, xp):
+        t = count * CTRL_DT
+        pos, vel = target(t, prev.info["traj_params"], xp)
+        return {"mocap_pos": (self.mocap, pos)}, {"target_pos": pos, "target_vel": vel, "time": t}
 
-    def step_success(metric_sum, length, last):  # the reference's per-step "success" metric
-        return metric_sum[0] / length < SUCCESS_DIST
+    def readings(self, d, now, xp):
+        grip = d.site_xpos[self.gripper]
+        dist = xp.linalg.norm(grip - now["target_pos"])
+        return {"gripper_pos": grip, "gripper_target_dist": dist}
 
-    def score_raw(raw: dict) -> dict:
-        """Success from a recorded trajectory: ``raw[k]`` is (T+1, ...), states 0..T."""
-        dist = np.asarray(raw["gripper_target_dist"])[1:]
-        steps = len(dist)
-        finite = bool(np.all(np.isfinite(np.asarray(raw["qpos"]))))
-        mean = float(dist.mean()) if steps else float("inf")
-        return {"success": bool(finite and steps >= max_steps and mean < SUCCESS_DIST),
-                "mean_dist": mean, "steps": steps}
+    def carry(self, prev, info, action, xp):
+        cum = prev.info["cumulative_tracking_error"] + info["gripper_target_dist"]
+        return {"prev_ctrl": prev.data.ctrl, "cumulative_tracking_error": cum,
+                "tracking_steps": prev.info["tracking_steps"] + 1.0}
 
-    def native():
-        return NativePanda(load_model(), max_steps)
+    def metric(self, info, failed, xp):
+        return xp.stack([xp.where(failed, 1.0, info["gripper_target_dist"])])
 
-    constants = {"CTRL_DT": CTRL_DT, "ACTION_SCALE": ACTION_SCALE, "MAX_STEPS": max_steps,
-                 "TARGET_SPEED": TARGET_SPEED, "TARGET_RADIUS": TARGET_RADIUS,
-                 "TARGET_CENTER": jnp.asarray(TARGET_CENTER, jnp.float32),
-                 "SUCCESS_DIST": SUCCESS_DIST}
-    return Task(
-        name=TASK_NAME,
+
+def make(max_steps: int = MAX_STEPS, budget=None):
+    panda = Panda(load_model())
+    return mj.mujoco_task(
+        panda, name=TASK_NAME, ctrl_dt=CTRL_DT, sim_dt=SIM_DT, max_steps=max_steps,
         description=("Panda arm: keep the gripper on a moving 3-D Lissajous target for 500 "
                      "steps; success = mean tracking error < 2 cm."),
-        state_doc=STATE_DOC,
-        default_observation=DEFAULT_OBSERVATION,
-        default_reward=DEFAULT_REWARD,
-        reset=reset,
-        step=step,
-        success=success,
-        num_actions=None,
-        action_dim=int(model.nu),
-        max_steps=max_steps,
+        state_doc=STATE_DOC, default_observation=DEFAULT_OBSERVATION,
+        default_reward=DEFAULT_REWARD, raw_fields=RAW_FIELDS, nested=NESTED,
+        offline=offline_hints(panda.lo[:7], panda.hi[:7]), metric_size=1,
+        error_name="mean_dist",  # eval_error, the tracking error (m): moves before success
+        step_success=lambda total, n, last: total[0] / n < SUCCESS_DIST,
+        constants={"ACTION_SCALE": ACTION_SCALE, "TARGET_SPEED": TARGET_SPEED,
+                   "TARGET_RADIUS": TARGET_RADIUS, "SUCCESS_DIST": SUCCESS_DIST,
+                   "TARGET_CENTER": jax.numpy.asarray(TARGET_CENTER, jax.numpy.float32)},
         # Reference (configs/panda_pick_and_track.yaml): 2048 envs, cascade 5 M, full 15 M,
         # 3 seeds, no cascade cut; unroll 10, 32 minibatches, 8 epochs.
         budget=budget or Budget(cascade_steps=5_000_000, full_steps=15_000_000,
                                 cascade_threshold=0.0, seeds=3, num_envs=2048, num_steps=10,
                                 eval_episodes=64, chunks=10),
-        metric_size=1,
-        constants=constants,
-        family="mujoco",
-        offline=offline_hints(ix.lo[:7], ix.hi[:7]),
-        simulator=(model, mjx_model),
-        ppo={"lr": 5e-4, "gamma": 0.97, "gae_lambda": 0.95, "ent_coef": 0.015,
-             "max_grad_norm": 1.0, "update_epochs": 8, "num_minibatches": 32,
-             "hidden": (32, 32, 32, 32), "critic_hidden": (256, 256, 256, 256, 256),
-             "activation": "swish", "anneal_lr": False},
         # configs/panda_pick_and_track.yaml lines 14-43 (training)
-        presets={"paper": mj.brax_paper_preset(
-            lr=5e-4, ent_coef=0.015, max_grad_norm=1.0, num_envs=2048, unroll=10,
-            batch_size=1024, num_minibatches=32, epochs=8, policy=(32, 32, 32, 32),
-            value=(256, 256, 256, 256, 256), num_evals=20)},
-        step_success=step_success,
-        # mean tracking error, m: the eval_error curve, which moves before success does
-        episode_error=lambda metric_sum, length: metric_sum[0] / length,
-        raw_fields=RAW_FIELDS,
-        state_from_raw=lambda raw: mj.state_from_raw(raw, NESTED),
-        raw_from_state=lambda state: mj.flatten_raw(state, NESTED),
-        success_from_raw=lambda raw: score_raw(raw)["success"],
-        score_raw=score_raw,
-        native=native,
+        **mj.brax_training(lr=5e-4, ent_coef=0.015, max_grad_norm=1.0, num_envs=2048, unroll=10,
+                           batch_size=1024, num_minibatches=32, epochs=8, policy=(32, 32, 32, 32),
+                           value=(256, 256, 256, 256, 256), num_evals=20),
     )
 
 
-class NativePanda(mj.NativeSim):
-    """panda-track in plain MuJoCo: same trajectory, same control, float64."""
-
-    def __init__(self, model, max_steps: int = MAX_STEPS):
-        super().__init__(model, max_steps)
-        self.ix = _Model(model)
-
-    def reset(self, state) -> dict:
-        self.load(state)
-        self.params = {k: float(v) for k, v in state.info["traj_params"].items()}
-        self.info = mj.flatten_raw(state, NESTED)
-        for k in mj.Data._fields:
-            self.info.pop(k)
-        return self.raw()
-
-    def step(self, action) -> tuple[dict, bool]:
-        action = np.clip(np.asarray(action, np.float64), -1.0, 1.0)
-        prev = self.data.ctrl.copy()
-        self.substeps(np.clip(prev + ACTION_SCALE * action, self.ix.lo, self.ix.hi), N_SUBSTEPS)
-        step_count = float(self.info["step_count"]) + 1.0
-        t = step_count * CTRL_DT
-        pos, vel = target(t, self.params, np)
-        self.data.mocap_pos[self.ix.mocap] = pos
-        grip = self.data.site_xpos[self.ix.gripper].copy()
-        dist = float(np.linalg.norm(grip - pos))
-        self.info = {
-            "target_pos": pos, "target_vel": vel, "gripper_pos": grip,
-            "gripper_target_dist": np.float64(dist), "step_count": np.float64(step_count),
-            "time": np.float64(t), "prev_ctrl": prev, "traj_params": self.info["traj_params"],
-            "cumulative_tracking_error": np.float64(self.info["cumulative_tracking_error"] + dist),
-            "tracking_steps": np.float64(self.info["tracking_steps"] + 1.0)}
-        bad = not (np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel)))
-        return self.raw(), bool(bad or step_count >= self.max_steps)
-
-
-def __getattr__(name):
-    if name == "TASK":
-        global TASK
-        TASK = make()
-        return TASK
-    raise AttributeError(name)
+__getattr__ = mj.lazy_task(make)

@@ -18,10 +18,10 @@ import jax.numpy as jnp  # noqa: E402
 from limen.robot.bags import task_raw_fields  # noqa: E402
 from limen.training.evaluate import evaluate_interface  # noqa: E402
 from limen.robot.policy import load_policy, save_policy  # noqa: E402
-from limen.training.ppo import init_policy  # noqa: E402
+from limen.training.mlp import init_policy  # noqa: E402
 from limen.safety.program import Interface, Rejected, run_checks, trace_interface  # noqa: E402
 from limen.robot.rollout import interface_functions, rollout  # noqa: E402
-from tasks import go1_push, panda_track  # noqa: E402
+from limen_tasks import go1_push, panda_track  # noqa: E402
 
 # An interface in the paper's style: info readings, raw data fields, task constants.
 PAPER_STYLE_GO1 = '''\
@@ -273,7 +273,7 @@ def test_panda_native_matches_mjx(panda, panda_run):
 
 def test_a_batched_mjx_step_calls_no_lapack_on_the_cpu(go1):
     # jaxlib's LAPACK Cholesky can wedge XLA's CPU pool inside MJX (limen/training/cpu_linalg.py):
-    # loading a MuJoCo task lowers it to plain XLA ops instead.
+    # the lowering this process installed (conftest, as every entry point does) replaces it.
     keys = jax.random.split(jax.random.key(0), 64)
     states = jax.vmap(go1.reset)(keys)
     text = jax.jit(jax.vmap(go1.step)).lower(keys, states, jnp.zeros((64, 12))).as_text()

@@ -65,7 +65,7 @@ print(limen.__file__, limen_tasks.__path__[0], ids["PYRAMID"])
 
 def test_a_checkout_run_finds_the_tasks_under_the_installed_name(tmp_path):
     user = tmp_path / "user_task.py"  # a user's file that imports a shipped task module
-    user.write_text("from limen_tasks._xland import TILE_IDS as TASK\n")
+    user.write_text("from limen_tasks.gridworld_easy import TASK as EASY\nTASK = EASY.constants\n")
     env = {**os.environ, "PYTHONPATH": str(ROOT), "JAX_PLATFORMS": "cpu"}
     out = subprocess.run([sys.executable, "-c", CHECKOUT, str(user)], capture_output=True,
                          text=True, env=env, cwd=tmp_path, timeout=300)
