@@ -7,6 +7,19 @@ the pocket then holds), ``target`` (to put it next to; None when holding is the
 goal) and ``others`` (distractors), each a (tile, colour) pair of names, and how
 those names read as the grid's ids: ``tile_ids`` and ``color_ids`` (name -> id; the
 gridworld tasks' shared ``xland_task`` adds both).
+
+A goal reached in stages may list them, in order, as ``stages`` (two or more; one stage
+or none changes nothing). Each stage is a dict of (tile, colour) pairs:
+
+    {"obtain": X}                        # pick X up and hold it
+    {"obtain": X, "pick": Y}             # pick Y up: in the hands it becomes X (AgentHoldRule)
+    {"obtain": X, "bring": A, "near": B} # put A down next to B: a rule makes X (TileNearRule)
+    {"bring": A, "near": B}              # put A down next to B (a TileNearGoal)
+
+and ``gamma`` (optional, 0.99: the trainer's default) discounts their potential terms.
+Stages add per-stage features (``stage<k>_rel``, ``stage<k>_ego``, ``stage<k>_dist``),
+the stage indicator ``stage`` and the current stage's aim ``stage_aim``, and
+potential-difference terms ``stage<k>_progress`` and ``stage_advance``.
 """
 
 from __future__ import annotations
@@ -47,7 +60,7 @@ def feature_names(hints) -> list[str]:
         names += [f"obj_{role}", f"rel_{role}", f"ego_{role}", f"dist_{role}"]
     if hints.get("target"):
         names.append("pair")
-    return names
+    return names + stage_feature_names(hints)
 
 
 def reward_terms(hints) -> dict[str, float]:
@@ -56,7 +69,7 @@ def reward_terms(hints) -> dict[str, float]:
              "facing": 0.1, "step": 0.005}
     if hints.get("target"):
         terms.update(pickup=0.5, drop=0.5)
-    return terms
+    return {**terms, **stage_reward_terms(hints)}
 
 
 def default_genome(hints: dict | None = None) -> dict:
@@ -65,6 +78,8 @@ def default_genome(hints: dict | None = None) -> dict:
 
 
 def _feature_code(name: str) -> str:
+    if is_stage_gene(name):
+        return _stage_feature_code(name)
     if name.startswith("view"):
         return f"_view(state, {int(name[4:])})"
     if name.startswith("seen"):
@@ -98,6 +113,8 @@ def _feature_code(name: str) -> str:
 
 
 def _term_code(name: str, w: float) -> str:
+    if is_stage_gene(name):
+        return _stage_term_code(name, w)
     return {
         "sparse": f"{w!r} * jnp.where(met, 1.0 - 0.9 * next_state.step_num / MAX_STEPS, 0.0)",
         "success": f"{w!r} * met",
@@ -283,6 +300,7 @@ def render(genome: dict, hints: dict) -> str:
         seen_second="TARGET" if near else "PICK",
         walk_goal=_WALK_NEAR if near else _WALK_HOLD,
     )
+    head += _stage_block(genome, hints)
     obs_lines = "\n".join(f"        jnp.ravel({_feature_code(f)}),  # {f}" for f in genome["obs"])
     terms = genome["reward"]
     # Only a genome with the walking-distance term pays for its search.
@@ -307,3 +325,217 @@ def compute_reward(state, action, next_state):
 {rew_lines}
     return jnp.asarray(reward, jnp.float32)
 ''')
+
+
+# --- stages: goals reached through a chain (obtain one object, then use it with another)
+
+STAGE_KEYS = {"obtain", "pick", "bring", "near"}
+DEFAULT_GAMMA = 0.99  # PPOConfig's discount, which the gridworld tasks keep
+
+
+def stages(hints: dict) -> list[dict]:
+    """The task's stages, checked; fewer than two is no chain, so none."""
+    listed = list(hints.get("stages") or [])
+    for i, stage in enumerate(listed):
+        _check_stage(i, stage, hints)
+    return listed if len(listed) >= 2 else []
+
+
+def _check_stage(i: int, stage, hints: dict) -> None:
+    where = f"the task's offline hints: stages[{i}]"
+    if not isinstance(stage, dict) or not stage:
+        raise ValueError(f"{where} must be a dict (see limen/mutators/xland_genes.py)")
+    unknown = set(stage) - STAGE_KEYS
+    if unknown:
+        raise ValueError(f"{where} has unknown keys {sorted(unknown)}; known: {sorted(STAGE_KEYS)}")
+    if not ("obtain" in stage or "bring" in stage):
+        raise ValueError(f"{where} names neither 'obtain' nor 'bring'")
+    if ("bring" in stage) != ("near" in stage):
+        raise ValueError(f"{where}: 'bring' and 'near' go together")
+    if "pick" in stage and "bring" in stage:
+        raise ValueError(f"{where}: an object is either picked up or made, not both")
+    for key in STAGE_KEYS & set(stage):
+        try:
+            _obj(hints, stage[key])
+        except (KeyError, TypeError, IndexError):
+            raise ValueError(f"{where}[{key!r}] = {stage[key]!r} is not a (tile, colour) pair "
+                             "of known names") from None
+
+
+def _stage_objects(stage: dict) -> list:
+    """The objects the agent works with in a stage, in the order it reaches them."""
+    if "bring" in stage:
+        return [stage["bring"], stage["near"]]
+    return [stage.get("pick", stage["obtain"])]
+
+
+def stage_feature_names(hints: dict) -> list[str]:
+    chain = stages(hints)
+    if not chain:
+        return []
+    names = ["stage", "stage_aim"]
+    for k in range(len(chain)):
+        names += [f"stage{k}_rel", f"stage{k}_ego", f"stage{k}_dist"]
+    return names
+
+
+def stage_reward_terms(hints: dict) -> dict[str, float]:
+    chain = stages(hints)
+    if not chain:
+        return {}
+    terms = {f"stage{k}_progress": 0.5 for k in range(len(chain))}
+    terms["stage_advance"] = 0.5
+    return terms
+
+
+def is_stage_gene(name: str) -> bool:
+    return name == "stage" or name.startswith("stage_") or (
+        name.startswith("stage") and name[5:6].isdigit())
+
+
+def _stage_feature_code(name: str) -> str:
+    if name == "stage":
+        return "jax.nn.one_hot(jnp.minimum(_stage(state), N_STAGES - 1), N_STAGES)"
+    if name == "stage_aim":
+        return "_stage_aim_features(state)"
+    head, kind = name.split("_", 1)
+    k = int(head[5:])
+    return {
+        "rel": f"_stage_rel(state, STAGE_OBJECTS[{k}])",
+        "ego": f"_stage_ego(state, STAGE_OBJECTS[{k}])",
+        "dist": f"_far(state, _aim{k}(state))[None]",
+    }[kind]
+
+
+def _stage_term_code(name: str, w: float) -> str:
+    # Potential differences, gamma * P(s') - P(s): summed over a loop they pay nothing
+    # (up to the discount), so a policy cannot farm them by undoing and redoing a stage.
+    potential = "_advance" if name == "stage_advance" else f"_progress{int(name[5:].split('_')[0])}"
+    return f"{w!r} * (GAMMA * {potential}(next_state) - {potential}(state))"
+
+
+_STAGE_HELPERS = '''
+
+# The goal's stages (from the task's hints): what each one works with, and the discount
+# of the potential terms.
+N_STAGES = {n}
+STAGE_OBJECTS = {objects}
+GAMMA = {gamma!r}
+
+
+def _where(state, obj):
+    # Where obj is, on the grid or in the agent's hands, and whether it is anywhere.
+    pos, on_grid = _locate(state.grid, obj)
+    held = _is(state.agent.pocket, obj).astype(jnp.float32)
+    return jnp.where(held > 0, _agent(state), pos), jnp.maximum(on_grid, held)
+
+
+def _far(state, pos):
+    # Grid distance from the agent to pos, as a fraction of the largest.
+    return jnp.minimum(jnp.sum(jnp.abs(pos - _agent(state))) / (2 * SIZE), 1.0)
+
+
+def _next_to(grid, a, b):
+    # Some a lies on a cell beside some b.
+    beside = jnp.pad(_is(grid, b), 1)
+    beside = beside[:-2, 1:-1] | beside[2:, 1:-1] | beside[1:-1, :-2] | beside[1:-1, 2:]
+    return jnp.any(_is(grid, a) & beside)
+
+
+def _stage_rel(state, objects):
+    # (dy, dx, present) of each of a stage's objects, relative to the agent
+    return jnp.concatenate([jnp.append((p - _agent(state)) / SIZE, here)
+                            for p, here in (_where(state, o) for o in objects)])
+
+
+def _stage_ego(state, objects):
+    return jnp.concatenate([_ego(state, _where(state, o)[0]) / SIZE for o in objects])
+{stage_functions}
+
+def _stage(state):
+    # The stage the episode is in: one past the last stage done. A later stage done
+    # counts the earlier ones done too, as their objects may be used up.
+    done = jnp.stack([{dones}])
+    return jnp.max(jnp.where(done, jnp.arange(1, N_STAGES + 1), 0))
+
+
+def _stage_aim_features(state):
+    # The current stage's aim: (forward, right) offset and distance.
+    aim = jnp.stack([{aims}])[jnp.minimum(_stage(state), N_STAGES - 1)]
+    return jnp.append(_ego(state, aim) / SIZE, _far(state, aim))
+
+
+def _advance(state):
+    return _stage(state) / N_STAGES
+'''
+
+# One stage's functions: ``_done<k>`` (the stage is complete in this state), ``_aim<k>``
+# (where to go now within it) and ``_progress<k>`` (its potential: 0 before it, rising to 1
+# while it is worked through, 1 after).
+_PICK_STAGE = '''
+
+def _done{k}(state):
+    return _is(state.agent.pocket, {obtain})
+
+
+def _aim{k}(state):
+    return _where(state, {pick})[0]
+
+
+def _within{k}(state):
+    return 1.0 - _far(state, _aim{k}(state))
+'''
+_BRING_STAGE = '''
+
+def _done{k}(state):
+    return {done}
+
+
+def _aim{k}(state):
+    carrying = _is(state.agent.pocket, {bring})
+    return jnp.where(carrying, _where(state, {near})[0], _where(state, {bring})[0])
+
+
+def _within{k}(state):
+    # half for getting hold of {bring}, half for carrying it to {near}
+    carrying = _is(state.agent.pocket, {bring}).astype(jnp.float32)
+    return 0.5 * carrying + 0.5 * (1.0 - _far(state, _aim{k}(state)))
+'''
+_PROGRESS = '''
+
+def _progress{k}(state):
+    stage = _stage(state)
+    return jnp.where(stage > {k}, 1.0, jnp.where(stage == {k}, _within{k}(state), 0.0))
+'''
+
+
+def _stage_code(k: int, stage: dict, hints: dict) -> str:
+    ids = {key: _obj(hints, pair) for key, pair in stage.items()}
+    if "bring" not in stage:
+        return _PICK_STAGE.format(k=k, obtain=ids["obtain"], pick=ids.get("pick", ids["obtain"])
+                                  ) + _PROGRESS.format(k=k)
+    if "obtain" in stage:  # made by a rule: it appears on the grid where the work is done
+        done = (f"_is(state.agent.pocket, {ids['obtain']}) | "
+                f"(_locate(state.grid, {ids['obtain']})[1] > 0)")
+    else:
+        done = f"_next_to(state.grid, {ids['bring']}, {ids['near']})"
+    return _BRING_STAGE.format(k=k, done=done, bring=ids["bring"], near=ids["near"]
+                               ) + _PROGRESS.format(k=k)
+
+
+def _stage_block(genome: dict, hints: dict) -> str:
+    """The stage helpers, only where the genome uses a stage gene (so a genome without
+    one renders as it would for a task without stages)."""
+    used = [g for g in list(genome["obs"]) + list(genome["reward"]) if is_stage_gene(g)]
+    if not used:
+        return ""
+    chain = stages(hints)
+    if not chain:
+        raise ValueError(f"the genome names stage genes {used}, but the task's offline hints "
+                         "list no stages (was the task file changed?)")
+    objects = tuple(tuple(_obj(hints, o) for o in _stage_objects(s)) for s in chain)
+    return _STAGE_HELPERS.format(
+        n=len(chain), objects=objects, gamma=float(hints.get("gamma", DEFAULT_GAMMA)),
+        stage_functions="".join(_stage_code(k, s, hints) for k, s in enumerate(chain)),
+        dones=", ".join(f"_done{k}(state)" for k in range(len(chain))),
+        aims=", ".join(f"_aim{k}(state)" for k in range(len(chain))))
