@@ -1,9 +1,15 @@
-"""`limen evolve --task go1-push --mutator offline` from the command line on the CPU.
+"""`limen evolve --mutator offline` on a MuJoCo task from the command line on the CPU, learning.
 
-MJX compiles for minutes on the CPU and training 256 steps takes seconds, so the run
-uses XLA's cheaper CPU compile (measured on this machine: a Go1 candidate's compile
-136 s -> 80 s) and the budget of the ROS test on go1-push (tests/test_ros_mujoco.py),
-whose candidates are the same graphs and come from the XLA cache this run fills.
+The run is on reacher-reach (tasks/reacher_reach.py), the MuJoCo task sized for a CPU: at
+its own budget (200k steps x 3 seeds) a candidate trains in 15-30 s and compiles in
+about 100 s on 2 shared cores, and a good interface learns (results/mujoco-cpu). The
+default's sparse reward on raw joint angles almost never succeeds there; run seed
+REACHER_SEED's first child adds the fingertip-to-target vector to φ and a dense kernel
+to R, so the test sees an offline edit that learns. XLA's cheap CPU compile
+(CPU_XLA_FLAGS) is not used here: it makes the MJX step 13x slower to run.
+
+GO1_BUDGET and CPU_XLA_FLAGS are the budget and flags of the ROS test on go1-push
+(tests/test_ros_mujoco.py), kept here for it.
 """
 
 import json
@@ -21,26 +27,31 @@ GO1_BUDGET = dict(num_envs=16, num_steps=8, full_steps=256, cascade_steps=256, c
 CPU_XLA_FLAGS = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
 
 
-def cpu_env() -> dict:
-    flags = f"{CPU_XLA_FLAGS} {os.environ.get('XLA_FLAGS', '')}".strip()
-    return {**os.environ, "XLA_FLAGS": flags, "PYTHONUNBUFFERED": "1"}
+REACHER_SEED = 197  # its iteration-1 proposal: +reward wide, +obs to_target
+REACHER_FLOOR = 0.2  # measured: the child 0.474 (seeds 0.50, 0.45, 0.47), the default 0.0
 
 
-def test_offline_evolution_of_go1_from_the_cli(tmp_path):
-    out = tmp_path / "go1"
-    flags = [f"--{k.replace('_', '-')}={v}" for k, v in GO1_BUDGET.items()]
-    r = subprocess.run([sys.executable, "-m", "limen.cli", "evolve", "--task", "go1-push",
-                        "--mutator", "offline", "--iterations", "1", "--seconds", "600",
-                        "--out", str(out), *flags], env=cpu_env(), capture_output=True,
-                       text=True, timeout=900)
+def test_offline_evolution_of_reacher_from_the_cli_learns(tmp_path):
+    out = tmp_path / "reacher"
+    r = subprocess.run([sys.executable, "-m", "limen.cli", "evolve", "--task", "reacher-reach",
+                        "--mutator", "offline", "--iterations", "1", "--seconds", "800",
+                        "--seed", str(REACHER_SEED), "--out", str(out)],
+                       env={**os.environ, "PYTHONUNBUFFERED": "1"}, capture_output=True,
+                       text=True, timeout=840)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     recs = [json.loads(line) for line in (out / "candidates.jsonl").read_text().splitlines()]
     assert [x["id"] for x in recs] == ["c0000", "c0001"]
-    assert all(x["ok"] and x["stage"] == "full" and x["steps_per_seed"] == 256 for x in recs)
-    child = recs[1]
+    assert all(x["ok"] and x["stage"] == "full" and x["steps_per_seed"] >= 200_000 for x in recs)
+    default, child = recs
     genome = child["meta"]["genome"]  # an offline edit of the default genome, recorded
-    assert child["parent"] == "c0000" and child["note"] and genome["obs"] and genome["reward"]
-    from limen_tasks.go1_push import OFFLINE
-    assert genome != OFFLINE["default"] and child["meta"]["ops"]
+    assert child["parent"] == "c0000" and child["note"] and child["meta"]["ops"]
+    from limen_tasks.reacher_reach import OFFLINE
+    assert genome != OFFLINE["default"]
+    assert "to_target" in genome["obs"] and "wide" in genome["reward"], (
+        f"seed {REACHER_SEED}'s first proposal changed ({child['note']}): pick a seed whose "
+        "first child adds to_target and a dense term (tests assume the offline mutator's rng)")
     assert "from the genome" in (out / "code" / "c0001.py").read_text()
     assert (out / "best_interface.py").is_file() and "best success" in r.stdout
+    # learning happened: the edit succeeds where the plain default rarely does
+    per_seed = (default["per_seed"], child["per_seed"])
+    assert child["fitness"] >= REACHER_FLOOR and child["fitness"] > default["fitness"], per_seed

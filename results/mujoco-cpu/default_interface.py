@@ -1,0 +1,14 @@
+import jax.numpy as jnp
+
+
+def get_observation(state):
+    return jnp.concatenate([
+        state.data.qpos,
+        state.data.qvel,
+        state.info["target_pos"],
+    ])
+
+
+
+def compute_reward(state, action, next_state):
+    return jnp.where(next_state.info["dist"] < SUCCESS_RADIUS, 1.0, 0.0)
