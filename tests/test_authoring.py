@@ -168,6 +168,9 @@ def test_a_recorded_trajectory_is_scored_as_an_episode(cart, episode):
     assert score["steps"] == 20 and not score["survived"] and not score["success"]
     assert score["mean_error"] == pytest.approx(mean, rel=1e-5)
     assert cart.success_from_raw(raw) is False
+    # `limen score` hands the T actions along with the T+1 states: they are not read
+    actions = np.zeros((len(states) - 1, 1))
+    assert cart.score_raw({**raw, "action": actions}) == score
     raw["pos"][4] = 1.5  # off the rail at step 4: the episode is over there
     assert cart.score_raw(raw)["steps"] == 4
 

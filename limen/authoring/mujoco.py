@@ -100,7 +100,8 @@ def mujoco_task(hooks: Hooks, *, name: str, description: str, state_doc: str,
     success = success or full_length_success
     episode_error = episode_error or first_metric_mean
     score = (functools.partial(score_raw, max_steps=max_steps) if score_raw else
-             RawScore(hooks, success, episode_error, error_name, max_steps, nested))
+             RawScore(hooks, success, episode_error, error_name, max_steps,
+                      raw_fields, nested))
     info_names = [k for k in raw_fields if k not in Data._fields]
 
     return Task(

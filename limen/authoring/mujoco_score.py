@@ -15,17 +15,20 @@ from .mujoco_state import state_from_raw
 
 class RawScore:
     """``score(raw) -> {"success", error_name, "steps", "survived"}``, where ``raw[k]`` is
-    (T+1, ...): the states 0..T of one episode."""
+    (T+1, ...): the states 0..T of one episode. Only the task's raw fields are read: a
+    recording may carry more (``limen score`` adds the T actions)."""
 
     def __init__(self, hooks: Hooks, success, episode_error, error_name: str,
-                 max_steps: int, nested=None):
+                 max_steps: int, fields, nested=None):
         self.hooks, self.success, self.episode_error = hooks, success, episode_error
         self.error_name, self.max_steps, self.nested = error_name, max_steps, nested
+        self.fields = list(fields)
 
     def __call__(self, raw: dict) -> dict:
+        raw = {k: np.asarray(raw[k]) for k in self.fields}
         total, last, steps, failed = 0.0, None, 0, False
-        for t in range(1, len(next(iter(raw.values())))):
-            state = state_from_raw({k: np.asarray(v)[t] for k, v in raw.items()}, self.nested)
+        for t in range(1, len(raw["qpos"])):
+            state = state_from_raw({k: v[t] for k, v in raw.items()}, self.nested)
             now = np.bool_(diverged(state.data, np) | self.hooks.failed(state.info, np))
             last = np.asarray(self.hooks.metric(state.info, now, np), np.float64)
             total, steps, failed = total + last, steps + 1, bool(now)
