@@ -43,3 +43,15 @@ def test_step_matches_xminigrid_and_default_reward_matches_env_reward(name):
     alive = np.cumsum(out[9], axis=1) - out[9] == 0
     np.testing.assert_allclose(out[10][alive], out[11][alive], rtol=1e-6)
     assert out[6].any(), "random play should meet the goal at least once in 64 episodes"
+
+
+@pytest.mark.parametrize("name", ["gridworld-easy", "gridworld-medium", "gridworld-hard"])
+def test_the_builder_steps_the_gridworld_as_the_task_before_it(name):
+    """Every state leaf of 3 resets and 20 random steps, against the fixture that the task
+    made before it was rewritten on limen.authoring (tests/task_trace.py)."""
+    import task_trace
+
+    got = task_trace.trace(task_trace.make_task(name))
+    assert task_trace.differences(name, got) == []
+    flipped = {**got, "step/done": ~got["step/done"]}  # the comparison does see a change
+    assert task_trace.differences(name, flipped) == ["step/done: 20 values differ"]

@@ -217,10 +217,15 @@ def panda():
 
 
 @pytest.fixture(scope="module")
-def panda_run(panda, tmp_path_factory):
+def panda_step(panda):
+    return jax.jit(panda.step)
+
+
+@pytest.fixture(scope="module")
+def panda_run(panda, panda_step, tmp_path_factory):
     """One compiled MJX step and 8 steps of the native/MJX comparison (Panda's MJX step
     runs a few steps per second on the CPU)."""
-    step = jax.jit(panda.step)
+    step = panda_step
     iface = Interface.from_text(PAPER_STYLE_PANDA)
     observe, _ = interface_functions(panda, iface)
     obs_dim = int(observe(panda.reset(jax.random.key(0))).shape[0])
@@ -278,3 +283,15 @@ def test_a_batched_mjx_step_calls_no_lapack_on_the_cpu(go1):
     states = jax.vmap(go1.reset)(keys)
     text = jax.jit(jax.vmap(go1.step)).lower(keys, states, jnp.zeros((64, 12))).as_text()
     assert "lapack" not in text  # without cpu_linalg: lapack_spotrf_ffi, lapack_strsm_ffi
+
+
+@pytest.mark.parametrize("which", ["go1", "panda"])
+def test_the_builder_steps_the_task_as_the_task_before_it(which, request):
+    """The physics state and every info entry of 3 resets and 20 random steps, against the
+    fixture that the task made before it was rewritten on limen.authoring
+    (tests/task_trace.py), with the module's compiled step."""
+    import task_trace
+
+    task, step = request.getfixturevalue(which), request.getfixturevalue(f"{which}_step")
+    name = task.name
+    assert task_trace.differences(name, task_trace.trace(task, step)) == []

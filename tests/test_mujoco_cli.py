@@ -6,10 +6,8 @@ about 100 s on 2 shared cores, and a good interface learns (results/mujoco-cpu).
 default's sparse reward on raw joint angles almost never succeeds there; run seed
 REACHER_SEED's first child adds the fingertip-to-target vector to φ and a dense kernel
 to R, so the test sees an offline edit that learns. XLA's cheap CPU compile
-(CPU_XLA_FLAGS) is not used here: it makes the MJX step 13x slower to run.
-
-GO1_BUDGET and CPU_XLA_FLAGS are the budget and flags of the ROS test on go1-push
-(tests/test_ros_mujoco.py), kept here for it.
+(--xla_backend_optimization_level=0) is not used here: it makes the MJX step 13x slower
+to run. tests/test_ros_mujoco.py runs the same evolution through the ROS nodes.
 """
 
 import json
@@ -21,11 +19,6 @@ import pytest
 
 pytest.importorskip("mujoco")
 pytest.importorskip("mujoco.mjx")
-
-GO1_BUDGET = dict(num_envs=16, num_steps=8, full_steps=256, cascade_steps=256, chunks=1,
-                  seeds=1, eval_episodes=2, cascade_threshold=0.0)
-CPU_XLA_FLAGS = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
-
 
 REACHER_SEED = 197  # its iteration-1 proposal: +reward wide, +obs to_target
 REACHER_FLOOR = 0.2  # measured: the child 0.474 (seeds 0.50, 0.45, 0.47), the default 0.0

@@ -1,10 +1,10 @@
-"""The ROS path on MuJoCo: the `evolve` node and one `sim` node run an offline evolution
-on go1-push (2 candidates at a CPU-sized budget); the sim rolls the best policy out in
-plain MuJoCo, publishes its φ per step on /limen/go1_push/obs and writes the bag that
-`limen score` re-scores. Budget and XLA flags are test_mujoco_cli's, so the candidates'
-graphs come from the XLA cache that test filled (the same seed proposes the same child).
-At this budget both candidates score 0 and the earlier one (the default) wins the tie,
-so the rollout is of c0000's φ; the evolved c0001 goes through the same sim path."""
+"""The ROS path on MuJoCo, learning: the `evolve` node and one `sim` node run an offline
+evolution of reacher-reach (the MuJoCo task sized for a CPU) at its own budget, 200k steps
+x 3 seeds a candidate. Run seed REACHER_SEED's first child adds the fingertip-to-target
+vector to φ and a dense term to R (tests/test_mujoco_cli.py asserts the same proposal from
+the CLI), and it learns where the default does not; the sim then rolls the best policy
+out in plain MuJoCo, publishes its φ per step on /limen/reacher_reach/obs and writes the
+bag that `limen score` re-scores."""
 
 import json
 import os
@@ -19,28 +19,28 @@ pytest.importorskip("rosbags", reason="rosbags not installed (pip install '.[ros
 pytest.importorskip("mujoco")
 
 from ros_nodes import Nodes  # noqa: E402
-from test_mujoco_cli import CPU_XLA_FLAGS, GO1_BUDGET  # noqa: E402
+from test_mujoco_cli import REACHER_FLOOR, REACHER_SEED  # noqa: E402
 from test_ros import Bus  # noqa: E402
 
-TASK, TOPIC = "go1-push", "/limen/go1_push"
+TASK, TOPIC = "reacher-reach", "/limen/reacher_reach"
 DOMAIN = 140 + os.getpid() % 50
 
 
-def test_evolve_and_sim_nodes_evolve_go1_and_the_bag_rescores(tmp_path, ros_env):
+def test_evolve_and_sim_nodes_evolve_reacher_that_learns_and_the_bag_rescores(tmp_path, ros_env):
     from std_msgs.msg import Float32MultiArray
 
     from limen.robot.bags import read_bag
 
-    env = {**ros_env, "XLA_FLAGS": f"{CPU_XLA_FLAGS} {ros_env.get('XLA_FLAGS', '')}".strip()}
-    nodes, bus = Nodes(env, DOMAIN, tmp_path), Bus(DOMAIN)
+    nodes, bus = Nodes(ros_env, DOMAIN, tmp_path), Bus(DOMAIN)
     run = tmp_path / "run"
     try:
         bus.listen(f"{TOPIC}/obs", Float32MultiArray)
         # rate: the rollout's steps spread over time, so this subscriber has matched first
         nodes.start("sim", "sim", name="simA", task=TASK, rate=50.0)
         evolve = nodes.start("evolve", "evolve", out=str(run), task=TASK, iterations=1,
-                             parallel=1, seconds=600.0, timeout_s=30.0, **GO1_BUDGET)
-        finished = bus.spin_until(lambda: evolve.poll() is not None, 840)
+                             seed=REACHER_SEED, parallel=1, seconds=800.0, timeout_s=30.0,
+                             save_policies=True)
+        finished = bus.spin_until(lambda: evolve.poll() is not None, 860)
         assert finished and evolve.returncode == 0, nodes.log("evolve")[-3000:]
         got = bus.got[f"{TOPIC}/obs"]
         bus.spin_until(lambda: False, 1.0)  # the last frames in flight
@@ -51,18 +51,23 @@ def test_evolve_and_sim_nodes_evolve_go1_and_the_bag_rescores(tmp_path, ros_env)
     recs = [json.loads(line) for line in (run / "candidates.jsonl").read_text().splitlines()]
     assert [r["id"] for r in recs] == ["c0000", "c0001"]  # each evaluated once, by the sim
     assert all(r["ok"] and r["evaluated_by"] == "simA" for r in recs)
-    assert recs[1]["meta"]["genome"] and recs[1]["parent"] == "c0000"  # an offline mutant
+    assert all(r["stage"] == "full" and r["steps_per_seed"] >= 200_000 for r in recs)
+    default, child = recs
+    assert child["meta"]["genome"] and child["parent"] == "c0000"  # an offline mutant
+    # learning happened over ROS: the edit succeeds where the plain default rarely does
+    assert child["fitness"] >= REACHER_FLOOR and child["fitness"] > default["fitness"], (
+        default["per_seed"], child["per_seed"])
     rollouts = [json.loads(line) for line in (run / "rollouts.jsonl").read_text().splitlines()]
     assert len(rollouts) == 1 and rollouts[0]["ok"], rollouts
     rollout = rollouts[0]
-    best = next(r for r in recs if r["id"] == rollout["candidate"])
+    assert rollout["candidate"] == "c0001"  # the sim rolled out the policy that learned
 
     recorded = read_bag(rollout["bag"])
-    assert recorded.steps == rollout["steps"] and recorded.obs.shape[1] == best["obs_dim"]
+    assert recorded.steps == rollout["steps"] == 100 and recorded.obs.shape[1] == child["obs_dim"]
     # what the sim published is the recorded φ of the best candidate, step by step
     assert got, "nothing arrived on the obs topic"
     published = np.array([m.data for m in got], np.float32)
-    assert published.shape[1] == best["obs_dim"] and len(got) <= recorded.steps
+    assert published.shape[1] == child["obs_dim"] and len(got) <= recorded.steps
     match = [np.abs(recorded.obs - row).max(axis=1).min() for row in published]
     assert max(match) < 1e-6
 
