@@ -168,6 +168,9 @@ def _evolve_settings(args, store):
         if args.ppo and settings.ppo.get("preset") != args.ppo:
             raise ValueError(f"--ppo {args.ppo}: a resumed run keeps the trainer it started "
                              "with")
+        if args.observe is not None and args.observe != settings.observe:
+            raise ValueError(f"--observe {args.observe}: a resumed run keeps its mode "
+                             f"({settings.observe})")
         return settings
     iterations = 10 if args.iterations is None else args.iterations
     if args.iid is not None:
@@ -184,7 +187,14 @@ def _evolve_settings(args, store):
                     prices=args.prices, replay=args.replay, workers=args.workers or 1,
                     devices=[d for d in (args.devices or "").split(",") if d],
                     workers_per_device=args.workers_per_device,
-                    fitness=args.fitness)
+                    fitness=args.fitness, observe=args.observe or "sim")
+
+
+def _add_observe_flag(p: argparse.ArgumentParser):
+    p.add_argument("--observe", default=None, choices=("sim", "robot"),
+                   help="what φ reads: sim (the default), the whole simulator state (the paper's); robot, "
+                        "only the task's sensors, with their noise (deployable; the reward "
+                        "still reads everything, the critic gets the privileged state)")
 
 
 def _add_llm_flags(p: argparse.ArgumentParser):
@@ -264,7 +274,7 @@ def cmd_eval(args) -> int:
     if not args.no_sandbox:
         _leave_accelerator_to_worker()
     try:
-        task = load_task(args.task)
+        task = load_task(args.task, args.observe or "sim")
         ppo, preset_budget = _trainer_preset(args.task, args.ppo)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
@@ -294,7 +304,16 @@ def cmd_eval(args) -> int:
               f"seed) on fresh seeds: jax.random.split(jax.random.key({seed}), "
               f"{budget.seeds}) (the run's were key({args.seed}))",
               flush=True)  # with --json, sys.stdout is stderr here (main)
+    if args.transfer is not None and task.native is None:
+        print(f"error: --transfer: task {task.name} has no native simulator", file=sys.stderr)
+        return 2
+    if args.transfer is not None and args.transfer < 1:
+        print("error: --transfer needs at least 1 episode", file=sys.stderr)
+        return 2
     policy_dir = str(Path(args.policy).resolve()) if args.policy else None
+    if args.transfer is not None and policy_dir is None:  # the rollouts need the policy
+        import tempfile
+        policy_dir = tempfile.mkdtemp(prefix="limen-transfer-")
     cfg = config_for(task, **ppo)
     if not args.no_sandbox:
         from limen.safety.sandbox import Limits, Worker
@@ -304,7 +323,15 @@ def cmd_eval(args) -> int:
             out = w.run("limen.evolution.evolve:evaluate_job",
                         {"task": args.task, "observation": text, "reward": reward,
                          "budget": overrides, "ppo": ppo, "seed": seed,
-                         "policy_dir": policy_dir}, on_progress=_print_chunks)
+                         "policy_dir": policy_dir, "observe": args.observe or "sim"},
+                        on_progress=_print_chunks)
+            if out.ok and args.transfer is not None and out.value.get("policy"):
+                moved = w.run("limen.robot.transfer:transfer_job",
+                              {"task": args.task, "observation": text, "reward": reward,
+                               "policy_dir": out.value["policy"], "episodes": args.transfer,
+                               "observe": args.observe or "sim"})
+                out.value["transfer"] = moved.value if moved.ok else {
+                    "ok": False, "error": moved.error}
         if not out.ok:
             print(f"error: training failed in the sandbox ({out.kind}): {out.error}",
                   file=sys.stderr)
@@ -313,6 +340,11 @@ def cmd_eval(args) -> int:
     else:
         result = evaluate_interface(task, Interface(text, reward), budget, cfg, seed=seed,
                                     policy_dir=policy_dir, progress=_print_chunks)
+        if args.transfer is not None and result.get("policy"):
+            from limen.robot.policy import load_policy
+            from limen.robot.transfer import transfer
+            result["transfer"] = transfer(task, Interface(text, reward),
+                                          load_policy(result["policy"]), args.transfer)
     annotate(result)
     if args.longer is not None and result["ok"]:
         read_at_budget(result, budget_1x, budget, cfg)
@@ -339,6 +371,11 @@ def cmd_eval(args) -> int:
         hacked = describe(result.get("hacking"))
         if hacked:
             print(f"warning: possible reward hacking: {hacked}")
+        if moved := result.get("transfer"):
+            from limen.robot import transfer
+            best = max(result["per_seed"]) if result["per_seed"] else None
+            print(transfer.describe(moved, best) if "success" in moved else
+                  f"error: the transfer rollouts failed: {moved.get('error')}")
         if at := result.get("at_budget"):
             seeds = ", ".join(f"{s:.3f}" for s in at["per_seed"])
             print(f"at the budget ({at['steps']:,} steps per seed, checkpoint "
@@ -512,6 +549,7 @@ def main(argv=None) -> int:
                    help="for --mutator replay: the recorded run")
     _add_ppo_flag(e)
     _add_budget_flags(e)
+    _add_observe_flag(e)
     e.set_defaults(fn=cmd_evolve)
 
     a = sub.add_parser("ablate", help="the paper's configurations side by side")
@@ -560,10 +598,15 @@ def main(argv=None) -> int:
     v.add_argument("--memory-mb", type=int, default=8192)
     v.add_argument("--policy", default=None, metavar="DIR",
                    help="save the best seed's policy and the interface there (for deployment)")
+    v.add_argument("--transfer", type=int, default=None, metavar="N",
+                   help="then roll the best seed's policy N episodes in native MuJoCo "
+                        "(float64, another integrator build; robot mode: the same sensor "
+                        "model) and print that success beside the MJX one")
     v.add_argument("--longer", type=float, default=None, metavar="F",
                    help="re-train at F times the budget on fresh seeds (checks for a collapse)")
     _add_ppo_flag(v)
     _add_budget_flags(v)
+    _add_observe_flag(v)
     v.set_defaults(fn=cmd_eval)
 
     s = sub.add_parser("show", help="summarise a run directory")

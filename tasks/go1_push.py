@@ -176,6 +176,84 @@ def push_phase(info):
 }
 
 
+# The robot's sensors (robot mode, --observe robot: φ reads only these, as state.sensors).
+# Gaussian noise with the std of MuJoCo Playground's Go1 observation noise, which draws
+# U(-s, s) (std s/sqrt(3)) with s = joint_pos 0.03, joint_vel 1.5, gyro 0.2, gravity 0.05,
+# linvel 0.1 (mujoco_playground/_src/locomotion/go1/joystick.py, lines 42-49). Our choices,
+# no spec behind them: the torque estimate's noise and bias (from motor current), the gyro
+# bias, and the estimator's drift (odometry position 1 cm and heading 0.005 rad per
+# sqrt(s), about 3 cm and 0.016 rad over an episode) and its velocity bias.
+_S3 = 3 ** 0.5
+SENSORS = {
+    "joint_pos": mj.Sensor((12,), lambda s, xp: s.data.qpos[7:], noise=0.03 / _S3,
+                           doc="joint encoders (rad), legs FR, FL, RR, RL x hip, thigh, calf"),
+    "joint_vel": mj.Sensor((12,), lambda s, xp: s.data.qvel[6:], noise=1.5 / _S3,
+                           doc="joint velocities (rad/s)"),
+    "joint_torque": mj.Sensor((12,), lambda s, xp: s.data.actuator_force, noise=0.5, bias=0.3,
+                              doc="motor torque estimates (N m)"),
+    "gyro": mj.Sensor((3,), lambda s, xp: s.info["gyro"], noise=0.2 / _S3, bias=0.01,
+                      doc="IMU angular velocity, body frame (rad/s)"),
+    "gravity": mj.Sensor((3,), lambda s, xp: s.info["gravity"], noise=0.05 / _S3,
+                         doc="IMU gravity direction, body frame ([0, 0, -1] upright)"),
+    "last_act": mj.Sensor((12,), lambda s, xp: s.info["last_act"],
+                          doc="the previous action (the controller's own)"),
+    "body_vel": mj.Sensor((3,), lambda s, xp: s.info["local_linvel"], noise=0.1 / _S3,
+                          bias=0.02, doc="estimated body-frame linear velocity (m/s)"),
+    "odom_xy": mj.Sensor((2,), lambda s, xp: s.info["pos_xy"], noise=0.005, drift=0.01,
+                         doc="odometry: offset from the start point (m)"),
+    "heading": mj.Sensor((), lambda s, xp: s.info["heading"], noise=0.005, drift=0.005,
+                         doc="odometry: yaw from the start heading (rad)"),
+}
+
+# How a Go1's driver and state estimator publish those sensors (robot mode's standard ROS
+# messages, limen/robot/sensor_msgs.py): message -> (ROS type, {message field: sensor}).
+# The IMU's accelerometer carries the gravity direction (-9.81 m/s^2 x it, at rest);
+# last_act is no message: the robot-side node knows the action it sent.
+SENSOR_MESSAGES = {
+    "joint_states": ("sensor_msgs/JointState",
+                     {"position": "joint_pos", "velocity": "joint_vel", "effort": "joint_torque"}),
+    "imu": ("sensor_msgs/Imu", {"angular_velocity": "gyro", "gravity": "gravity"}),
+    "odom": ("nav_msgs/Odometry",
+             {"position_xy": "odom_xy", "yaw": "heading", "linear_velocity": "body_vel"}),
+}
+
+# Robot mode's default φ: what the robot senses, as the sim default minus the push, the
+# trunk height and the true position and velocity (48 values).
+ROBOT_OBSERVATION = '''\
+import jax.numpy as jnp
+
+
+def get_observation(state):
+    s = state.sensors
+    return jnp.concatenate([
+        s["body_vel"],
+        s["gyro"],
+        s["gravity"],
+        s["joint_pos"] - DEFAULT_POSE,
+        s["joint_vel"],
+        s["last_act"],
+        s["odom_xy"],
+        jnp.reshape(s["heading"], (1,)),
+    ])
+'''
+
+_S = 'state.sensors'
+OFFLINE["robot_features"] = {  # besides each sensor as it reads (limen/robot/mode.py)
+    "joint_offset": (12, f'{_S}["joint_pos"] - DEFAULT_POSE'),
+    "torque_scaled": (12, f'{_S}["joint_torque"] / 20.0'),
+    "tilt": (1, f'jnp.linalg.norm({_S}["gravity"][:2])'),
+    "heading_sincos": (2, f'jnp.stack([jnp.sin({_S}["heading"]), jnp.cos({_S}["heading"])])'),
+    "drift_dist": (1, f'jnp.linalg.norm({_S}["odom_xy"]) / SUCCESS_DIST'),
+    "drift_body": (2, f'jnp.stack([jnp.cos({_S}["heading"]) * {_S}["odom_xy"][0] + '
+                      f'jnp.sin({_S}["heading"]) * {_S}["odom_xy"][1], '
+                      f'-jnp.sin({_S}["heading"]) * {_S}["odom_xy"][0] + '
+                      f'jnp.cos({_S}["heading"]) * {_S}["odom_xy"][1]]) / SUCCESS_DIST'),
+    "ctrl_error": (12, f'DEFAULT_POSE + ACTION_SCALE * {_S}["last_act"] - {_S}["joint_pos"]'),
+}
+OFFLINE["robot_default"] = ["body_vel", "gyro", "gravity", "joint_offset", "joint_vel",
+                            "last_act", "odom_xy", "heading"]
+
+
 def load_model():
     """Playground's scene with feet-floor contacts only and the menagerie Go1, with the
     task's PD gains (MJX runs it with ``impl="jax"``)."""
@@ -248,6 +326,7 @@ def make(max_steps: int = MAX_STEPS, budget=None):
                      "success = survive 500 steps with mean distance from the origin < 10 cm."),
         state_doc=STATE_DOC, default_observation=DEFAULT_OBSERVATION,
         default_reward=DEFAULT_REWARD, raw_fields=RAW_FIELDS, offline=OFFLINE, metric_size=2,
+        sensors=SENSORS, robot_observation=ROBOT_OBSERVATION, sensor_messages=SENSOR_MESSAGES,
         error_name="mean_dist",  # eval_error, distance from the origin (m): moves before success
         step_success=lambda total, n, last: (last[1] == 0) & (total[0] / n < SUCCESS_DIST),
         constants={"DEFAULT_POSE": jnp.asarray(go1.default_pose, jnp.float32),

@@ -161,7 +161,67 @@ def offline_hints(joint_lo, joint_hi) -> dict:
         "default": {"obs": ["joint_pos", "joint_vel", "gripper_pos", "target_pos"],
                     "reward": {"success": 1.0}},
         "helpers": helpers,
+        "robot_features": ROBOT_FEATURES,
+        "robot_default": ["joint_pos", "joint_vel", "gripper_pos", "target_pos"],
     }
+
+
+# The robot's sensors (robot mode, --observe robot: φ reads only these, as state.sensors).
+# MuJoCo Playground's Panda tasks add no observation noise, and we found no published
+# noise figure for the Panda's joint readings: the stds below are our choice (small, as
+# its absolute encoders are). The commanded target, its velocity, the trajectory clock
+# and the joint targets are the controller's own values: exact. The gripper position is
+# forward kinematics of the measured joints: the true position plus the error the
+# encoders' noise gives it at the arm's reach (~0.8 m x 5e-4 rad).
+SENSORS = {
+    "joint_pos": mj.Sensor((7,), lambda s, xp: s.data.qpos[:7], noise=5e-4,
+                           doc="arm joint encoders (rad)"),
+    "joint_vel": mj.Sensor((7,), lambda s, xp: s.data.qvel[:7], noise=5e-3,
+                           doc="arm joint velocities (rad/s)"),
+    "fingers": mj.Sensor((2,), lambda s, xp: s.data.qpos[7:9], noise=1e-4,
+                         doc="finger positions (m)"),
+    "ctrl": mj.Sensor((8,), lambda s, xp: s.data.ctrl,
+                      doc="the joint position targets now commanded (7 arm + gripper)"),
+    "target_pos": mj.Sensor((3,), lambda s, xp: s.info["target_pos"],
+                            doc="the commanded target (m)"),
+    "target_vel": mj.Sensor((3,), lambda s, xp: s.info["target_vel"],
+                            doc="its velocity (m/s)"),
+    "time": mj.Sensor((), lambda s, xp: s.info["time"], doc="the trajectory clock (s)"),
+    "gripper_pos": mj.Sensor((3,), lambda s, xp: s.info["gripper_pos"], noise=4e-4,
+                             doc="the gripper, by forward kinematics of the joints (m)"),
+}
+
+# How a Panda's drivers publish those sensors (robot mode's standard ROS messages,
+# limen/robot/sensor_msgs.py): message -> (ROS type, {message field: sensor}).
+SENSOR_MESSAGES = {
+    "joint_states": ("sensor_msgs/JointState", {"position": "joint_pos", "velocity": "joint_vel"}),
+    "gripper_states": ("sensor_msgs/JointState", {"position": "fingers"}),
+    "joint_commands": ("sensor_msgs/JointState", {"position": "ctrl"}),
+    "target": ("geometry_msgs/PointStamped", {"point": "target_pos", "clock": "time"}),
+    "target_velocity": ("geometry_msgs/Vector3Stamped", {"vector": "target_vel"}),
+    "gripper": ("geometry_msgs/PointStamped", {"point": "gripper_pos"}),
+}
+
+ROBOT_OBSERVATION = '''\
+import jax.numpy as jnp
+
+
+def get_observation(state):
+    s = state.sensors
+    return jnp.concatenate([s["joint_pos"], s["joint_vel"], s["gripper_pos"], s["target_pos"]])
+'''
+
+_S = 'state.sensors'
+ROBOT_FEATURES = {  # besides each sensor as it reads (limen/robot/mode.py)
+    "error": (3, f'({_S}["target_pos"] - {_S}["gripper_pos"]) / 0.05'),
+    "dist": (1, f'jnp.linalg.norm({_S}["target_pos"] - {_S}["gripper_pos"]) / 0.05'),
+    "target_vel_scaled": (3, f'{_S}["target_vel"] / 0.1'),
+    "lead_error": (3, f'({_S}["target_pos"] + 0.1 * {_S}["target_vel"] - {_S}["gripper_pos"]) '
+                      '/ 0.05'),
+    "fingers_scaled": (2, f'{_S}["fingers"] * 25.0'),
+    "ctrl_error": (7, f'{_S}["ctrl"][:7] - {_S}["joint_pos"]'),
+    "clock": (1, f'{_S}["time"] / (MAX_STEPS * CTRL_DT)'),
+}
 
 
 def load_model():
@@ -230,6 +290,7 @@ def make(max_steps: int = MAX_STEPS, budget=None):
         state_doc=STATE_DOC, default_observation=DEFAULT_OBSERVATION,
         default_reward=DEFAULT_REWARD, raw_fields=RAW_FIELDS, nested=NESTED,
         offline=offline_hints(panda.lo[:7], panda.hi[:7]), metric_size=1,
+        sensors=SENSORS, robot_observation=ROBOT_OBSERVATION, sensor_messages=SENSOR_MESSAGES,
         error_name="mean_dist",  # eval_error, the tracking error (m): moves before success
         step_success=lambda total, n, last: total[0] / n < SUCCESS_DIST,
         constants={"ACTION_SCALE": ACTION_SCALE, "TARGET_SPEED": TARGET_SPEED,

@@ -140,6 +140,57 @@ def target_polar(info):
 }
 
 
+# The robot's sensors (robot mode, --observe robot: φ reads only these, as state.sensors).
+# dm_control's reacher has no sensor noise; these stds are our choice, for a small
+# hobby arm: encoders 0.005 rad, velocities 0.05 rad/s, the fingertip by forward
+# kinematics with the error that gives at 0.24 m (~1 mm). The target is commanded
+# (exact), and so are the torques (the last action).
+SENSORS = {
+    "joint_pos": mj.Sensor((2,), lambda s, xp: s.data.qpos, noise=0.005,
+                           doc="shoulder, wrist encoders (rad)"),
+    "joint_vel": mj.Sensor((2,), lambda s, xp: s.data.qvel, noise=0.05,
+                           doc="their velocities (rad/s)"),
+    "target_pos": mj.Sensor((2,), lambda s, xp: s.info["target_pos"],
+                            doc="the commanded target (m)"),
+    "finger_pos": mj.Sensor((2,), lambda s, xp: s.info["finger_pos"], noise=0.001,
+                            doc="the fingertip, by forward kinematics (m)"),
+    "finger_vel": mj.Sensor((2,), lambda s, xp: s.info["finger_vel"], noise=0.01,
+                            doc="its velocity, by the Jacobian (m/s)"),
+    "last_act": mj.Sensor((2,), lambda s, xp: s.data.ctrl, doc="the torques commanded"),
+}
+
+# How the arm's driver publishes those sensors (robot mode's standard ROS messages,
+# limen/robot/sensor_msgs.py): message -> (ROS type, {message field: sensor}); points in
+# the plane have z = 0. last_act is no message: the robot-side node knows what it sent.
+SENSOR_MESSAGES = {
+    "joint_states": ("sensor_msgs/JointState", {"position": "joint_pos", "velocity": "joint_vel"}),
+    "target": ("geometry_msgs/PointStamped", {"point": "target_pos"}),
+    "fingertip": ("geometry_msgs/PointStamped", {"point": "finger_pos"}),
+    "fingertip_velocity": ("geometry_msgs/Vector3Stamped", {"vector": "finger_vel"}),
+}
+
+ROBOT_OBSERVATION = '''\
+import jax.numpy as jnp
+
+
+def get_observation(state):
+    s = state.sensors
+    return jnp.concatenate([s["joint_pos"], s["joint_vel"], s["target_pos"]])
+'''
+
+_S = 'state.sensors'
+_TO = f'({_S}["target_pos"] - {_S}["finger_pos"])'
+OFFLINE["robot_features"] = {  # besides each sensor as it reads (limen/robot/mode.py)
+    "joint_sincos": (4, f'jnp.concatenate([jnp.sin({_S}["joint_pos"]), '
+                        f'jnp.cos({_S}["joint_pos"])])'),
+    "to_target": (2, f'{_TO} / 0.1'),
+    "dist": (1, f'jnp.linalg.norm({_TO}) / SUCCESS_RADIUS'),
+    "direction": (2, f'{_TO} / jnp.maximum(jnp.linalg.norm({_TO}), 1e-3)'),
+    "inside": (1, f'(jnp.linalg.norm({_TO}) < SUCCESS_RADIUS).astype(jnp.float32)'),
+}
+OFFLINE["robot_default"] = ["joint_pos", "joint_vel", "target_pos"]
+
+
 def load_model():
     """The reacher MjModel without constraints and with the task's target size."""
     mujoco, _ = mj.require_mujoco()
@@ -222,6 +273,7 @@ def make(max_steps: int = MAX_STEPS, budget=None):
                      "target and hold it; success = within 4 cm for the last 20 of 100 steps."),
         state_doc=STATE_DOC, default_observation=DEFAULT_OBSERVATION,
         default_reward=DEFAULT_REWARD, raw_fields=RAW_FIELDS, offline=OFFLINE, metric_size=2,
+        sensors=SENSORS, robot_observation=ROBOT_OBSERVATION, sensor_messages=SENSOR_MESSAGES,
         # eval_error, the mean fingertip-target distance (m), moves before success does
         step_success=lambda metric_sum, length, last: last[1] >= 1,  # touching the target now
         success=lambda metric_sum, length, last: (length >= max_steps) & (last[1] >= HOLD_STEPS),

@@ -36,9 +36,10 @@ from .mujoco_mjx import reset_and_step, with_data_fields
 from .mujoco_native import NativeTwin
 from .mujoco_score import RawScore
 from .mujoco_state import Data, State, flatten_raw, sensor_slices, state_from_raw, yaw
+from .sensors import Sensor
 
 # What a task file reaches through ``from limen.authoring import mujoco as mj``.
-__all__ = ["DOC_END", "Data", "Hooks", "State", "brax_paper_preset", "brax_training",
+__all__ = ["DOC_END", "Data", "Hooks", "Sensor", "State", "brax_paper_preset", "brax_training",
            "doc_head", "flatten_raw", "lazy_task", "load_model", "menagerie_dir",
            "mujoco_task", "playground_dir", "playground_model", "require_mujoco",
            "sensor_slices", "state_from_raw", "yaw"]
@@ -48,7 +49,7 @@ DOC_END = """\
 Write `get_observation(state)` -> 1-D float32 array (at most 512 values) and
 `compute_reward(state, action, next_state)` -> float32 scalar, with `jax` and `jax.numpy as jnp`
 only: no Python `if`/`while` on array values (use `jnp.where`), no numpy, no I/O.
-Read only `state.data` and `state.info` (the same fields exist on the robot).
+Read only `state.data` and `state.info` (a recorded bag holds the same fields).
 """
 
 

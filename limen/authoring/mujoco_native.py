@@ -46,7 +46,8 @@ class NativeTwin:
         for name in LOADED:
             getattr(d, name)[:] = np.asarray(getattr(src, name), np.float64)
         self.mujoco.mj_forward(self.model, d)
-        self.sim = {k: float64(v) for k, v in state.sim.items() if k != "data"}
+        # the episode's randomness; not robot mode's sensor errors (a key: JAX draws them)
+        self.sim = {k: float64(v) for k, v in state.sim.items() if k not in ("data", "sensors")}
         self.info = self._ordered(state.info)
         return self.raw()
 

@@ -30,6 +30,7 @@ from limen.safety.program import (Interface, Rejected, check_static, combine, ex
                            reward_node_count)
 from limen.safety.sandbox import Limits, Worker
 from limen.evolution.store import RunStore
+from limen.robot.mode import check_mode
 from limen.task import load_task, worker_env
 
 
@@ -63,6 +64,7 @@ class Settings:
     workers_per_device: int | None = None  # workers sharing each GPU (None: the task's own)
     save_policies: bool = False  # keep each trained candidate's best policy in policies/<id>/
     fitness: str = "final"  # final (the paper's) | robust (min of final and 2x-budget success)
+    observe: str = "sim"  # sim (the paper's: φ reads the simulator) | robot (its sensors only)
 
     def __post_init__(self):
         """The checks that need no task: a bad setting fails where it is made (the CLI,
@@ -71,6 +73,7 @@ class Settings:
             raise ValueError(f"unknown evolve mode {self.evolve!r}: joint, reward or obs")
         if self.fitness not in FITNESSES:
             raise ValueError(f"unknown fitness {self.fitness!r}: final or robust")
+        check_mode(self.observe)
 
     def budget_on(self, task):
         """The task's Budget with this run's overrides."""
@@ -86,15 +89,17 @@ ROBUST_FACTOR = 2  # --fitness robust trains an archive entrant this many times 
 
 
 def evaluate_job(task: str, observation: str, reward: str, budget: dict, ppo: dict, seed: int,
-                 progress=None, policy_dir: str | None = None, longer: dict | None = None) -> dict:
+                 progress=None, policy_dir: str | None = None, longer: dict | None = None,
+                 observe: str = "sim") -> dict:
     """What the sandboxed worker runs for one candidate. ``longer`` (--fitness robust):
-    ``factor``, the archive as plain data and ``seconds`` (``Evolution.job``)."""
+    ``factor``, the archive as plain data and ``seconds`` (``Evolution.job``); ``observe``
+    the run's observe mode (limen/robot/mode.py)."""
     from limen.training import cpu_linalg
     from limen.training.evaluate import evaluate_interface
     from limen.training.config import config_for
 
     cpu_linalg.install()  # the worker's JAX work starts here (limen/training/cpu_linalg.py)
-    t = load_task(task)
+    t = load_task(task, observe)
     cfg = config_for(t, **ppo)
     b = t.budget._replace(**budget)
     return evaluate_interface(t, Interface(observation, reward), b, cfg, seed=seed,
@@ -209,7 +214,7 @@ class Evolution:
                  worker: Worker | None = None):
         self.s = settings
         self.store = store
-        self.task = load_task(settings.task)
+        self.task = load_task(settings.task, settings.observe)
         settings.validate(self.task)
         self.mutator = mutator or make_settings_mutator(settings)
         self.emit = on_event or (lambda kind, **data: None)
@@ -224,7 +229,8 @@ class Evolution:
     def new_worker(self, env: dict | None = None) -> Worker:
         """A sandboxed worker with the run's limits and the task's environment (+ ``env``)."""
         return Worker(Limits(self.s.seconds, self.s.memory_mb), env=worker_env(self.task, env),
-                      warmup=("limen.training.evaluate:warm_job", {"task": self.s.task}))
+                      warmup=("limen.training.evaluate:warm_job",
+                              {"task": self.s.task, **self._mode()}))
 
     def workers_per_device(self) -> int:
         """Workers per GPU: the run's setting, else the task's measured default, at most
@@ -242,6 +248,9 @@ class Evolution:
             if saved.get("task") != self.s.task:
                 raise ValueError(f"{self.store.root} holds a run of task {saved.get('task')!r}, "
                                  f"not {self.s.task!r}")
+            if saved.get("observe", "sim") != self.s.observe:
+                raise ValueError(f"{self.store.root} holds a run in observe mode "
+                                 f"{saved.get('observe', 'sim')!r}, not {self.s.observe!r}")
         else:
             self.store.create({**asdict(self.s), "created": _now()})
         self.records = self.store.load()
@@ -315,7 +324,11 @@ class Evolution:
     def _job_at(self, record: dict, budget: dict) -> dict:
         return {"task": self.s.task, "observation": record["observation"],
                 "reward": record["reward"], "budget": budget, "ppo": self.s.ppo,
-                "seed": self.s.seed}
+                "seed": self.s.seed, **self._mode()}
+
+    def _mode(self) -> dict:
+        """The observe mode as a job argument: none in sim mode, as jobs were before it."""
+        return {} if self.s.observe == "sim" else {"observe": self.s.observe}
 
     def evaluate(self, candidate: Candidate, worker: Worker | None = None) -> dict:
         """Run ``candidate.job`` in a sandboxed worker of this process (``worker``, else
@@ -354,6 +367,8 @@ class Evolution:
         only for a record whose result is final already (``limen ablate`` copies a trained
         default into another run)."""
         record.update(result)
+        if self.s.observe != "sim":
+            record["observe"] = self.s.observe  # which mode evolved it: a sim φ is not deployable
         annotate(record)
         if record.get("reward_nodes") is None:
             try:

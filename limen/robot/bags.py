@@ -46,6 +46,8 @@ class Trajectory:
     success: bool
     meta: dict = field(default_factory=dict)  # what a bag keeps of it (candidate, task, ...)
     metric: dict = field(default_factory=dict)  # the task's summary (task.score_raw), if scored
+    # robot mode: sensor -> (T+1, ...) what the robot's sensors read, φ's only input
+    sensed: dict | None = None
 
     @property
     def steps(self) -> int:

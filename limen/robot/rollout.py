@@ -6,7 +6,9 @@ own ``step``, jitted, one call per step. Either way φ and R are the interface
 programs, jitted once and called on the state rebuilt from each step's raw record
 (``task.state_from_raw``), and the policy is the NumPy one of :mod:`limen.robot.policy`.
 The episode's randomness (push plan, target trajectory, grid layout) comes from the
-JAX task's ``reset`` for the same seed.
+JAX task's ``reset`` for the same seed. In robot mode (limen/robot/mode.py) φ reads the
+sensors: the native state's true readings plus the sensor errors that the JAX task
+draws for the same seed (``limen.authoring.sensors.ErrorStream``).
 """
 
 from __future__ import annotations
@@ -63,7 +65,8 @@ class Episode:
 
         self.task = task
         self.sim = task.native() if task.native is not None else JaxSim(task)
-        self.raw = self.sim.reset(jax.jit(task.reset)(jax.random.key(seed)))
+        self.start = jax.jit(task.reset)(jax.random.key(seed))  # the episode's randomness
+        self.raw = self.sim.reset(self.start)
         self.records, self.actions = [self.raw], []
         self.max_steps = steps or task.max_steps
         self.done = False
@@ -108,14 +111,46 @@ def rollout(task, interface: Interface, policy, steps: int | None = None,
     their success is measured); continuous actions are always the mean."""
     observe, reward = interface_functions(task, interface)
     episode = Episode(task, seed, steps)
+    sense = Sensing(task, episode.start) if task.sense is not None else None
     rng = np.random.default_rng(seed) if (task.discrete if sample is None else sample) else None
     obs, rewards = [], []
     while not episode.done:
         state = task.state_from_raw(episode.raw)
-        o = np.asarray(observe(state), np.float32)
+        o = np.asarray(observe(sense.read(state) if sense else state), np.float32)
         a, nxt = episode.step(policy.act(o, rng) if rng is not None else policy.act(o))
         rewards.append(float(reward(state, a, task.state_from_raw(nxt))))
         obs.append(o)
+    if sense is not None:
+        sense.read(task.state_from_raw(episode.raw))  # the final state's readings too
     stacked, action, metric = episode.outcome()
     return Trajectory(stacked, np.stack(obs), action, np.asarray(rewards, np.float32),
-                      bool(metric["success"]), metric=metric)
+                      bool(metric["success"]), metric=metric,
+                      sensed=sense.stacked() if sense else None)
+
+
+class Sensing:
+    """Robot mode's sensors on a native episode: each state's true readings (float64) plus
+    the errors the JAX task drew for the episode, step by step; a record of them all."""
+
+    def __init__(self, task, start_state):
+        from limen.authoring.sensors import SENSOR_STATE_KEY, ErrorStream
+
+        self.task = task
+        self.errors = ErrorStream(task.sensors, start_state.sim[SENSOR_STATE_KEY],
+                                  float(task.constants["CTRL_DT"]))
+        self.records: list[dict] = []
+
+    def read(self, state):
+        """What φ receives in ``state`` (the next step's, in order from the reset)."""
+        from limen.authoring.sensors import true_readings
+        from limen.robot.mode import Sensed
+
+        err = self.errors.at(len(self.records))
+        truth = true_readings(self.task.sensors, state, np)
+        values = {n: (np.asarray(v, np.float64) + err[n]).astype(np.float32)
+                  for n, v in truth.items()}
+        self.records.append(values)
+        return Sensed(values)
+
+    def stacked(self) -> dict:
+        return {n: np.stack([r[n] for r in self.records]) for n in self.records[0]}

@@ -22,11 +22,13 @@ def evaluate(payload: dict, worker: Worker) -> dict:
     from limen.evolution.evolve import run_job
 
     kwargs = {k: payload[k] for k in EVALUATE_KEYS}
+    if "observe" in payload:  # a robot-mode run's jobs name their mode
+        kwargs["observe"] = payload["observe"]
     return run_job(worker, {**kwargs, "longer": payload.get("longer")}, _limits(payload))
 
 
 def rollout_job(task: str, observation: str, reward: str, budget: dict, ppo: dict, seed: int,
-                policy_dir: str, progress=None) -> dict:
+                policy_dir: str, progress=None, observe: str = "sim") -> dict:
     """What the sandboxed worker runs for a rollout: train one seed (unless ``policy_dir``
     already holds the candidate's policy), then one episode with :func:`limen.robot.rollout.rollout`
     (plain MuJoCo for the MuJoCo tasks, the jitted JAX step for gridworlds)."""
@@ -40,6 +42,10 @@ def rollout_job(task: str, observation: str, reward: str, budget: dict, ppo: dic
     from limen.training import cpu_linalg
 
     cpu_linalg.install()  # the worker's JAX work starts here (limen/training/cpu_linalg.py)
+    if observe != "sim":
+        # NOT BUILT YET (issue 36): the native rollout under the sensor model
+        raise NotImplementedError("a rollout of a robot-mode candidate (native MuJoCo under "
+                                  "the task's sensor model) is not built yet")
     say = progress or (lambda **kw: None)
     if not (Path(policy_dir) / "policy.json").is_file():
         say(stage="train")
@@ -67,6 +73,8 @@ def rollout(payload: dict, worker: Worker, out_dir: str | None = None, on_step=N
     cid = payload["id"]
     policy_dir = root / "policies" / cid
     args = {k: payload[k] for k in EVALUATE_KEYS}
+    if "observe" in payload:
+        args["observe"] = payload["observe"]
     out = worker.run("limen.robot.sim_jobs:rollout_job", {**args, "policy_dir": str(policy_dir)},
                      limits=_limits(payload))
     if not out.ok:

@@ -240,12 +240,15 @@ def _robot_side(fn):
     return call
 
 
-def trace_interface(interface: Interface, constants: dict, transitions) -> Checked:
+def trace_interface(interface: Interface, constants: dict, transitions, sense=None,
+                    sensors: dict | None = None) -> Checked:
     """Stages syntax to shape: load both programs and trace them on one real transition.
 
     ``transitions()`` returns ``(states, actions, next_states)`` batched along axis 0,
     consecutive steps of real rollouts, so φ and R are checked on what training feeds
-    them. It is called after the programs have loaded.
+    them. It is called after the programs have loaded. ``sense`` (robot mode,
+    limen/robot/mode.py): φ reads ``sense(state)``, the robot's ``sensors`` only; a φ
+    that reads anything else is rejected at stage ``sensors``, naming the field.
     """
     import jax
     import jax.numpy as jnp
@@ -258,9 +261,14 @@ def trace_interface(interface: Interface, constants: dict, transitions) -> Check
     one = jax.tree.map(lambda x: x[0], states)
     one_next = jax.tree.map(lambda x: x[0], next_states)
 
+    view = sense or (lambda state: state)
     try:
-        obs = jax.eval_shape(_robot_side(obs_fn), one)
+        obs = jax.eval_shape((lambda s: obs_fn(sense(s))) if sense else _robot_side(obs_fn), one)
     except Exception as e:
+        from limen.robot.mode import NotSensed, not_sensed_message
+        if sense is not None and isinstance(e, (KeyError, NotSensed)):
+            raise Rejected("sensors", not_sensed_message(
+                "get_observation(state)", interface.observation, sensors or {}, e)) from None
         raise _explain_trace_error(e, "get_observation(state)") from None
     if not hasattr(obs, "shape"):
         raise Rejected("shape", f"get_observation returned {type(obs).__name__}; return one "
@@ -289,7 +297,7 @@ def trace_interface(interface: Interface, constants: dict, transitions) -> Check
         raise Rejected("shape", f"compute_reward returned dtype {rew.dtype}; return float32")
 
     def observe(state):
-        return obs_fn(state).astype(jnp.float32)
+        return obs_fn(view(state)).astype(jnp.float32)
 
     def reward(state, action, next_state):
         return jnp.reshape(rew_fn(state, action, next_state), ()).astype(jnp.float32)
@@ -325,9 +333,10 @@ def run_checks(checked: Checked, states, actions, next_states) -> list[str]:
     return []
 
 
-def check_interface(interface: Interface, constants: dict, transitions) -> Checked:
+def check_interface(interface: Interface, constants: dict, transitions, sense=None,
+                    sensors: dict | None = None) -> Checked:
     """Every stage, in order."""
-    checked = trace_interface(interface, constants, transitions)
+    checked = trace_interface(interface, constants, transitions, sense, sensors)
     checked.notes += run_checks(checked, *transitions())
     return checked
 

@@ -50,25 +50,42 @@ def sample_transitions(task: Task, envs: int = 8, steps: int = 24, seed: int = 0
     return jax.tree.map(lambda x: x.reshape((envs * steps,) + x.shape[2:]), traj)
 
 
-def warm_job(task: str, progress=None) -> dict:
+def warm_job(task: str, progress=None, observe: str = "sim") -> dict:
     """A worker's warm-up: the task's sample states, which every candidate's check uses."""
     from limen.task import load_task
     from limen.training import cpu_linalg
 
     cpu_linalg.install()  # the worker's JAX work starts here (limen/training/cpu_linalg.py)
     t0 = time.perf_counter()
-    _transitions(load_task(task))
+    _transitions(load_task(task, observe))
     return {"seconds": time.perf_counter() - t0}
 
 
 def check(task: Task, interface: Interface):
-    return check_interface(interface, task.constants, lambda: _transitions(task))
+    return check_interface(interface, task.constants, lambda: _transitions(task), task.sense,
+                           task.sensors)
 
 
 def _transitions(task: Task):
     if id(task) not in _TRANSITIONS:
         _TRANSITIONS[id(task)] = (task, sample_transitions(task))
     return _TRANSITIONS[id(task)][1]
+
+
+def with_privileged(task: Task, checked, transitions):
+    """What the trainer observes: φ, and in robot mode φ then the privileged observation
+    (the task's sim default φ, on the full state) that only the critic reads; and the
+    number of privileged values (0 in sim mode)."""
+    if task.sense is None or not task.privileged_observation:
+        return checked.get_observation, 0
+    privileged = trace_interface(Interface(task.privileged_observation, task.default_reward),
+                                 task.constants, lambda: transitions)
+    actor = checked.get_observation
+
+    def observe(state):
+        return jnp.concatenate([actor(state), privileged.get_observation(state)])
+
+    return observe, privileged.obs_dim
 
 
 def _gate(point: dict, budget: Budget) -> float:
@@ -108,7 +125,8 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
         if (why := budget.gate_error(task)) is not None:
             raise ValueError(why)
         trans = _transitions(task)
-        checked = trace_interface(interface, task.constants, lambda: trans)
+        checked = trace_interface(interface, task.constants, lambda: trans, task.sense,
+                                  task.sensors)
         out.update(obs_dim=checked.obs_dim, reward_nodes=checked.reward_nodes)
         # The jit/finite checks compile beside the trainer: XLA compiles off the GIL.
         with ThreadPoolExecutor(1) as pool:
@@ -116,8 +134,9 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
             out["timings"]["check_s"] = time.perf_counter() - t0
             stage = "compile"
             say(stage="compile")
-            trainer = make_trainer(task, checked.get_observation, checked.compute_reward,
-                                   checked.obs_dim, budget, cfg)
+            observe, privileged_dim = with_privileged(task, checked, trans)
+            trainer = make_trainer(task, observe, checked.compute_reward, checked.obs_dim,
+                                   budget, cfg, privileged_dim)
             keys = jax.random.split(jax.random.key(seed), budget.seeds)
             try:
                 _, advance, runner, compile_s = compile_trainer(trainer, keys)
@@ -258,7 +277,8 @@ def save_best_policy(directory, task: Task, interface: Interface, checked, runne
     pick = lambda tree: jax.tree.map(lambda x: np.asarray(x[best]), tree)  # noqa: E731
     params = pick(runner.params)
     norm = cfg.normalize_obs if cfg.normalize_obs is not None else not task.discrete
-    stats = pick(runner.obs_stats)[:2] if norm else None
+    # the actor's share of the statistics: in robot mode the critic's inputs follow φ's
+    stats = [x[:checked.obs_dim] for x in pick(runner.obs_stats)[:2]] if norm else None
     text = exported(interface, f"interface the policy was trained with (task {task.name})",
                     task.constants)
     config = {**asdict(cfg), "discrete": task.discrete, "task": task.name, "seed_index": best,

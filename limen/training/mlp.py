@@ -40,19 +40,24 @@ def mlp(layers, x, act=jnp.tanh):
     return x @ layers[-1]["w"] + layers[-1]["b"]
 
 
-def init_policy(key, obs_dim, num_actions, hidden, critic_hidden=None, log_std=None):
-    """Actor and critic MLPs; ``log_std`` (a float) adds a Gaussian's log std parameter."""
+def init_policy(key, obs_dim, num_actions, hidden, critic_hidden=None, log_std=None,
+                critic_dim=None):
+    """Actor and critic MLPs; ``log_std`` (a float) adds a Gaussian's log std parameter.
+    ``critic_dim``: the critic's input size where it reads more than φ (robot mode)."""
     ka, kc = jax.random.split(key)
     params = {"actor": init_mlp(ka, (obs_dim, *hidden, num_actions), 0.01),
-              "critic": init_mlp(kc, (obs_dim, *(critic_hidden or hidden), 1), 1.0)}
+              "critic": init_mlp(kc, (critic_dim or obs_dim, *(critic_hidden or hidden), 1),
+                                 1.0)}
     if log_std is not None:
         params["log_std"] = jnp.full((num_actions,), log_std, jnp.float32)
     return params
 
 
-def policy_apply(params, obs, act=jnp.tanh):
-    """The actor's output (logits, or the Gaussian's mean) and the critic's value."""
-    return mlp(params["actor"], obs, act), mlp(params["critic"], obs, act)[..., 0]
+def policy_apply(params, obs, act=jnp.tanh, critic_obs=None):
+    """The actor's output (logits, or the Gaussian's mean) and the critic's value (of
+    ``critic_obs`` where the critic reads more than the actor)."""
+    critic_in = obs if critic_obs is None else critic_obs
+    return mlp(params["actor"], obs, act), mlp(params["critic"], critic_in, act)[..., 0]
 
 
 def sample_action(params, out, key, continuous: bool):

@@ -26,7 +26,9 @@ from limen.training.rollout import Envs, start_runner, step_envs
 
 
 def make_mlp_trainer(task: Task, observe, reward, obs_dim: int, budget: Budget,
-                     cfg: PPOConfig) -> Trainer:
+                     cfg: PPOConfig, privileged_dim: int = 0) -> Trainer:
+    """``privileged_dim`` > 0: ``observe`` returns φ's ``obs_dim`` values and then that many
+    privileged ones (robot mode): the critic reads all, the actor φ's alone."""
     continuous = not task.discrete
     E, T, K = budget.num_envs, budget.num_steps, cfg.rollouts_per_update
     steps = plan(budget, K)
@@ -37,16 +39,21 @@ def make_mlp_trainer(task: Task, observe, reward, obs_dim: int, budget: Budget,
     envs = Envs(task, observe, reward)
     tx = optimizer(cfg, steps.chunks * steps.updates_per_chunk, cfg.anneal_per_update)
 
+    full_dim = obs_dim + privileged_dim
+
     def forward(params, stats, obs):
         """Policy output (logits or Gaussian mean) and value of raw observations."""
-        return policy_apply(params, normalize_obs(stats, obs) if norm_on else obs, act)
+        x = normalize_obs(stats, obs) if norm_on else obs
+        if not privileged_dim:
+            return policy_apply(params, x, act)
+        return policy_apply(params, x[..., :obs_dim], act, critic_obs=x)
 
     def init_one(key):
         k_net, k_env, key = jax.random.split(key, 3)
         params = init_policy(k_net, obs_dim, n_act, cfg.hidden, cfg.critic_hidden,
-                             cfg.init_log_std if continuous else None)
+                             cfg.init_log_std if continuous else None, critic_dim=full_dim)
         return start_runner(envs, params, tx.init(params), k_env, key, E,
-                            obs_stats=init_obs_stats(obs_dim))
+                            obs_stats=init_obs_stats(full_dim))
 
     def env_step(runner, _):
         key, k_act, k_step, k_reset = jax.random.split(runner.key, 4)

@@ -25,10 +25,17 @@ TRAINERS = {"mlp": make_mlp_trainer, "gru": make_gru_trainer}  # by PPOConfig.ne
 
 
 def make_trainer(task: Task, observe, reward, obs_dim: int, budget: Budget,
-                 cfg: PPOConfig = PPOConfig()) -> Trainer:
-    """The trainer of φ (``observe``, ``obs_dim`` values) and R (``reward``) on ``task``."""
+                 cfg: PPOConfig = PPOConfig(), privileged_dim: int = 0) -> Trainer:
+    """The trainer of φ (``observe``, ``obs_dim`` values) and R (``reward``) on ``task``.
+    ``privileged_dim``: ``observe`` appends that many values that only the critic reads
+    (robot mode's asymmetric actor-critic; the MLP trainer only)."""
     check_config(task, cfg)
-    return TRAINERS[cfg.network](task, observe, reward, obs_dim, budget, cfg)
+    if not privileged_dim:
+        return TRAINERS[cfg.network](task, observe, reward, obs_dim, budget, cfg)
+    if cfg.network != "mlp":
+        raise ValueError(f"robot mode's privileged critic needs the MLP trainer, not "
+                         f"network {cfg.network!r}")
+    return make_mlp_trainer(task, observe, reward, obs_dim, budget, cfg, privileged_dim)
 
 
 def compile_threads() -> int:

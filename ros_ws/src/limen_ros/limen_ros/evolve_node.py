@@ -55,7 +55,8 @@ def run_settings(p: dict, store, ppo: dict, budget: dict):
                     memory_mb=p["memory_mb"], evolve=p["evolve"],
                     iid=p["iid"] > 0, llm=llm,
                     max_cost=p["max_cost"] if p["max_cost"] >= 0 else None,
-                    save_policies=p["save_policies"], fitness=p["fitness"])
+                    save_policies=p["save_policies"], fitness=p["fitness"],
+                    observe=p["observe"])
 
 
 class Evolve(Node):
@@ -75,7 +76,8 @@ class Evolve(Node):
             ("ppo", "ours"), ("cascade_threshold", -1.0), *[(k, -1) for k in BUDGET_INT],
             # LLM mutation, as the CLI's flags (the key comes from the environment)
             ("evolve", "joint"), ("iid", 0), ("max_cost", -1.0), ("model", ""),
-            ("base_url", ""), ("save_policies", False), ("fitness", "final")]}
+            ("base_url", ""), ("save_policies", False), ("fitness", "final"),
+            ("observe", "sim")]}
         if not p["out"]:
             raise SystemExit("evolve: set the run directory: --ros-args -p out:=runs/NAME")
         budget = {k: p[k] for k in (*BUDGET_INT, "cascade_threshold") if p[k] >= 0}

@@ -1,0 +1,177 @@
+"""Observe modes: what φ may read. ``sim`` (the paper's setting, the default): the whole
+simulator state. ``robot``: only the sensors the task's robot has, as its sensor model
+reads them (``limen.authoring.sensors``), so an interface evolved there can run on the
+robot. The reward and the success metric read the full state in both.
+
+``robot_task(task)`` is the same task in robot mode: reset and step carry the sensor
+error state in ``state.sim["sensors"]``, ``task.sense(state)`` is what φ receives
+(:class:`Sensed`), the default φ is the task's robot default, the offline hints draw φ
+from sensor features only, and ``task.privileged_observation`` (the sim default φ) is
+what the critic sees besides φ. Gridworlds observe their whole state either way.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+from typing import NamedTuple
+
+from limen.authoring.sensors import (SENSOR_STATE_KEY, advance_errors, check_sensors,
+                                     initial_errors, readings, sensor_table)
+
+OBSERVE_MODES = ("sim", "robot")
+SENSOR_KEY_SALT = 0x5E45  # the sensor errors' key: fold_in(the episode's key, this)
+
+
+class NotSensed(AttributeError):
+    """φ asked a robot-mode state for something that is not a sensor."""
+
+
+class Sensed(NamedTuple):
+    """What φ receives in robot mode: ``state.sensors[name]``, nothing else."""
+
+    sensors: dict
+
+    def __getattr__(self, name):  # only for names a Sensed does not have
+        if name.startswith("__"):
+            raise AttributeError(name)
+        raise NotSensed(name)
+
+
+def check_mode(observe: str) -> None:
+    if observe not in OBSERVE_MODES:
+        raise ValueError(f"unknown observe mode {observe!r}: sim or robot")
+
+
+def sensor_list(sensors: dict) -> str:
+    return ", ".join(f"{n} {tuple(s.shape)}" for n, s in sensors.items())
+
+
+def not_sensed_message(what: str, source: str, sensors: dict, error: Exception) -> str:
+    """Why a robot-mode φ failed on a state field: the field(s) it read, and the sensors."""
+    reads = sorted(set(_simulator_reads(source)))
+    if isinstance(error, KeyError):
+        field = f'state.sensors[{error.args[0]!r}]'
+        why = "which is not a sensor of this robot"
+    else:
+        field = ", ".join(reads) if reads else f"state.{error.args[0]}"
+        why = "simulator state that the robot does not sense"
+    return (f"{what} reads {field}, {why}. In robot mode φ reads only state.sensors[name], "
+            f"the robot's sensors: {sensor_list(sensors)}. The reward may read the full "
+            "simulator state; φ is what runs on the robot.")
+
+
+_READS = (re.compile(r"\.info\s*\[\s*(['\"])(\w+)\1\s*\]"),
+          re.compile(r"\.data\s*\.\s*(\w+)(\s*\[[^\]\n]*\])?"))
+
+
+def _simulator_reads(source: str):
+    """The ``state.info[...]`` and ``state.data.X[...]`` expressions in φ's source."""
+    for m in _READS[0].finditer(source):
+        yield f'state.info["{m.group(2)}"]'
+    for m in _READS[1].finditer(source):
+        yield f"state.data.{m.group(1)}{(m.group(2) or '').strip()}"
+
+
+def sensor_features(task) -> dict:
+    """The offline features of robot mode: each sensor as it reads, then the task's own
+    features over sensors (``offline["robot_features"]``)."""
+    out = {n: (int(_size(s.shape)), f'state.sensors["{n}"]') for n, s in task.sensors.items()}
+    return {**out, **task.offline.get("robot_features", {})}
+
+
+def _size(shape) -> int:
+    n = 1
+    for d in shape:
+        n *= int(d)
+    return n
+
+
+def robot_hints(task) -> dict:
+    """The offline hints of robot mode: φ's features from the sensors, R's terms as in sim
+    mode, the robot default genome (``offline["robot_default"]``, else every sensor)."""
+    offline = dict(task.offline)
+    features = sensor_features(task)
+    default = dict(offline.get("default", {}))
+    default["obs"] = list(offline.get("robot_default") or list(task.sensors))
+    for key in ("robot_features", "robot_default"):
+        offline.pop(key, None)
+    return {**offline, "features": features, "default": default}
+
+
+ROBOT_DOC = """
+## In this run φ runs on the robot (observe mode `robot`)
+`get_observation(state)` receives only the robot's sensors, as they read on the robot (with
+noise, bias and drift), as `state.sensors[name]` (float32 JAX arrays); `state.data`,
+`state.info` and everything else above do not exist for it:
+| field | shape | sensor (error model: noise and bias std, drift std per sqrt(s)) |
+|---|---|---|
+{table}
+`compute_reward(state, action, next_state)` still receives the full simulator state above: the
+reward may use privileged state, as it runs only in simulation. The critic also sees the
+privileged state; the policy that ships sees φ alone.
+"""
+
+
+def robot_task(task):
+    """``task`` in robot mode (a new Task; ``task`` is unchanged)."""
+    if task.observe == "robot":
+        return task
+    if task.family != "mujoco":  # a gridworld agent senses its whole state
+        return dataclasses.replace(task, observe="robot")
+    if not task.sensors:
+        raise ValueError(f"task {task.name} declares no sensors (SENSORS), so it has no robot "
+                         "mode: list what the robot measures (limen/authoring/sensors.py)")
+    if not task.robot_observation:
+        raise ValueError(f"task {task.name} has sensors but no robot_observation: the default "
+                         "φ of robot mode, over state.sensors")
+    check_sensors(task.sensors)
+    import jax
+
+    sensors, dt = task.sensors, float(task.constants["CTRL_DT"])
+    base_reset, base_step = task.reset, task.step
+
+    def reset(key):
+        state = base_reset(key)
+        errors = initial_errors(sensors, jax.random.fold_in(key, SENSOR_KEY_SALT))
+        return state._replace(sim={**state.sim, SENSOR_STATE_KEY: errors})
+
+    def step(key, state, action):
+        out = base_step(key, state, action)
+        s = out.state
+        errors = advance_errors(sensors, s.sim[SENSOR_STATE_KEY], s.info["step_count"], dt)
+        return out._replace(state=s._replace(sim={**s.sim, SENSOR_STATE_KEY: errors}))
+
+    def sense(state):
+        return Sensed(readings(sensors, state, state.sim[SENSOR_STATE_KEY],
+                               state.info["step_count"]))
+
+    return dataclasses.replace(
+        task, observe="robot", reset=reset, step=step, sense=sense,
+        default_observation=task.robot_observation,
+        privileged_observation=task.default_observation,
+        state_doc=task.state_doc + ROBOT_DOC.format(table=sensor_table(sensors)),
+        offline=robot_hints(task) if task.offline else task.offline)
+
+
+def add_sensor_errors(task, states, key):
+    """Robot-mode states from states that lack the sensor error state (rebuilt from raw
+    records, batched along axis 0): each gets an episode's bias drawn, and no drift yet."""
+    import jax
+
+    n = jax.tree.leaves(states.info)[0].shape[0]
+    errors = jax.vmap(lambda k: initial_errors(task.sensors, k))(jax.random.split(key, n))
+    return states._replace(sim={**(states.sim or {}), SENSOR_STATE_KEY: errors})
+
+
+_ROBOT_TASKS: dict = {}  # id(task) -> (task, its robot mode): one set of functions to jit
+
+
+def observe_task(task, observe: str):
+    """``task`` in observe mode ``observe`` (the robot mode of a task is built once)."""
+    check_mode(observe)
+    if observe == "sim":
+        return task
+    if id(task) not in _ROBOT_TASKS:
+        _ROBOT_TASKS[id(task)] = (task, robot_task(task))
+    return _ROBOT_TASKS[id(task)][1]

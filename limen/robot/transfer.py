@@ -1,0 +1,54 @@
+"""Transfer success: a trained policy rolled out in the task's native simulator (plain
+``mujoco``, float64, another integrator build than MJX's), N episodes, under the same
+sensor model in robot mode. MJX success is what the policy was selected on; transfer
+success says whether that survives a different simulator, as a first step to a robot.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+
+def transfer(task, interface, policy, episodes: int, first_seed: int = 0) -> dict:
+    """Roll ``policy`` out ``episodes`` times (seeds first_seed, first_seed + 1, ...)."""
+    from limen.robot.rollout import rollout
+
+    if task.native is None:
+        raise ValueError(f"task {task.name} has no native simulator to transfer to")
+    if episodes < 1:
+        raise ValueError("--transfer needs at least 1 episode")
+    t0 = time.perf_counter()
+    wins, steps = [], []
+    for seed in range(first_seed, first_seed + episodes):
+        traj = rollout(task, interface, policy, seed=seed)
+        wins.append(bool(traj.success))
+        steps.append(traj.steps)
+    return {"episodes": episodes, "success": float(np.mean(wins)),
+            "mean_steps": float(np.mean(steps)), "observe": task.observe,
+            "first_seed": first_seed, "seconds": time.perf_counter() - t0}
+
+
+def transfer_job(task: str, observation: str, reward: str, policy_dir: str, episodes: int,
+                 observe: str = "sim", first_seed: int = 0, progress=None) -> dict:
+    """:func:`transfer` in a sandboxed worker (the interface is untrusted code)."""
+    from limen.robot.policy import load_policy
+    from limen.safety.program import Interface
+    from limen.task import load_task
+    from limen.training import cpu_linalg
+
+    cpu_linalg.install()
+    t = load_task(task, observe)
+    return transfer(t, Interface(observation, reward), load_policy(policy_dir), episodes,
+                    first_seed)
+
+
+def describe(result: dict, mjx_success: float | None) -> str:
+    """One line: transfer success beside the MJX success it came from."""
+    mjx = f"MJX {mjx_success:.3f}, " if mjx_success is not None else ""
+    ratio = (f" ({result['success'] / mjx_success:.2f} x MJX)"
+             if mjx_success else "")
+    return (f"transfer to native MuJoCo ({result['observe']} mode): {mjx}native "
+            f"{result['success']:.3f}{ratio} over {result['episodes']} episodes "
+            f"({result['seconds']:.0f} s)")

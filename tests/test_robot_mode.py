@@ -1,0 +1,276 @@
+"""Robot mode (``--observe robot``, limen/robot/mode.py): φ reads only the task's sensors,
+as its sensor model reads them, and is refused before training when it reads anything
+else; the offline mutator proposes deployable φs only; the sensor noise is reproducible
+and has its declared statistics; the critic reads the privileged state, the exported
+actor does not.
+
+Real states come from each task's native MuJoCo twin, rebuilt as a bag replay would
+(tests/test_mujoco_genes.py), with an episode's sensor errors drawn onto them: seconds,
+where sampling an MJX rollout compiles for minutes."""
+
+import json
+import random
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+pytest.importorskip("mujoco.mjx")
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+
+from limen.authoring import sensors as S  # noqa: E402
+from limen.mutators import MutationContext, make_mutator  # noqa: E402
+from limen.robot.mode import Sensed, add_sensor_errors, robot_task  # noqa: E402
+from limen.safety.program import Interface, Rejected, run_checks, trace_interface  # noqa: E402
+from limen_tasks import go1_push, panda_track, reacher_reach  # noqa: E402
+from test_mujoco_genes import native_transitions  # noqa: E402
+
+MAKERS = {"go1-push": go1_push, "panda-track": panda_track, "reacher-reach": reacher_reach}
+
+
+@pytest.fixture(scope="module", params=list(MAKERS))
+def case(request):
+    """(robot-mode task, its real transitions with sensor errors drawn)."""
+    sim = MAKERS[request.param].make()
+    task = robot_task(sim)
+    states, actions, nxt = native_transitions(sim, episodes=2, steps=60)
+    key = jax.random.key(3)
+    return task, (add_sensor_errors(task, states, key), actions, add_sensor_errors(task, nxt, key))
+
+
+def _trace(task, observation, trans):
+    return trace_interface(Interface(observation, task.default_reward), task.constants,
+                           lambda: trans, task.sense, task.sensors)
+
+
+def _phi(expr):
+    return f"import jax.numpy as jnp\n\n\ndef get_observation(state):\n    return jnp.ravel({expr})\n"
+
+
+@pytest.fixture(scope="module")
+def go1_case():
+    sim = go1_push.make()
+    task = robot_task(sim)
+    states, actions, nxt = native_transitions(sim, episodes=1, steps=30)
+    key = jax.random.key(0)
+    return task, (add_sensor_errors(task, states, key), actions, add_sensor_errors(task, nxt, key))
+
+
+@pytest.mark.parametrize("expr, field", [
+    ('state.info["push_force"] / 100.0', 'state.info["push_force"]'),
+    ("state.data.qpos[:2]", "state.data.qpos[:2]"),
+    ('state.sensors["push_force"]', "state.sensors['push_force']"),
+])
+def test_a_robot_phi_that_reads_what_the_robot_cannot_sense_is_refused(go1_case, expr, field):
+    task, trans = go1_case
+    with pytest.raises(Rejected) as e:
+        _trace(task, _phi(expr), trans)
+    assert e.value.stage == "sensors"
+    msg = e.value.message
+    assert field in msg, msg
+    for name in ("joint_pos (12,)", "gyro (3,)", "odom_xy (2,)", "body_vel (3,)"):
+        assert name in msg  # the sensors it may read instead
+    if "sensors" in expr:
+        return
+    # the same program is a fine sim-mode φ: the refusal is robot mode's
+    sim_trans = tuple(t._replace(sim=None) if hasattr(t, "sim") else t for t in trans)
+    assert trace_interface(Interface(_phi(expr), task.default_reward), task.constants,
+                           lambda: sim_trans).obs_dim >= 2
+
+
+def test_the_robot_default_reads_sensors_and_the_reward_keeps_the_full_state(go1_case):
+    task, trans = go1_case
+    checked = _trace(task, task.default_observation, trans)
+    assert checked.obs_dim == 48 and run_checks(checked, *trans) == []
+    states = trans[0]
+    one = jax.tree.map(lambda x: x[0], states)
+    seen = task.sense(one)
+    assert isinstance(seen, Sensed) and set(seen.sensors) == set(go1_push.SENSORS)
+    assert "push_force" not in seen.sensors and not hasattr(seen, "info")
+    # a reward that reads the push and the true position is allowed
+    reward = ("import jax.numpy as jnp\n\n\ndef compute_reward(state, action, next_state):\n"
+              "    return -jnp.linalg.norm(next_state.info['pos_xy']) "
+              "- 0.01 * jnp.linalg.norm(next_state.info['push_force'])\n")
+    trace_interface(Interface(task.default_observation, reward), task.constants,
+                    lambda: trans, task.sense, task.sensors)
+    assert "state.sensors" in task.state_doc and "push_force" in task.state_doc
+
+
+def test_fifty_offline_proposals_in_robot_mode_read_only_sensors_and_pass(case):
+    task, trans = case
+    m = make_mutator("offline")
+    parent = {"id": "c0000", "meta": {}, "fitness": 0.0}
+    parents = [parent]
+    rng = random.Random(5)
+    for i in range(3):
+        p = m.propose(MutationContext(task, parents[-1], rng=rng))
+        parents.append({"id": f"c{i + 1}", "meta": p.meta, "fitness": 0.1 * i})
+    seen = set()
+    for i in range(50):
+        p = m.propose(MutationContext(task, parents[i % 4], top=parents[1:],
+                                      rng=random.Random(100 + i)))
+        phi = p.interface.observation.split("def get_observation", 1)[1].split("def ", 1)[0]
+        assert "state.info" not in phi and "state.data" not in phi, phi
+        checked = _trace(task, p.interface.observation, trans)
+        notes = run_checks(checked, *trans)
+        assert not [n for n in notes if "NaN" in n], notes
+        seen.update(p.meta["genome"]["obs"])
+    assert len(seen) >= 6  # the proposals do explore the sensor features
+
+
+def _fake_state(n_joints=12):
+    """A go1-shaped state whose every true reading is zero, for the sensor model alone."""
+    from limen.authoring.mujoco_state import Data, State
+
+    data = Data(jnp.zeros(7 + n_joints), jnp.zeros(6 + n_joints), jnp.zeros(n_joints),
+                jnp.zeros(n_joints))
+    info = {"gyro": jnp.zeros(3), "gravity": jnp.zeros(3), "last_act": jnp.zeros(12),
+            "local_linvel": jnp.zeros(3), "pos_xy": jnp.zeros(2), "heading": jnp.zeros(()),
+            "step_count": jnp.zeros((), jnp.int32)}
+    return State(data, info, None)
+
+
+def test_sensor_noise_is_reproducible_from_the_key_and_has_its_declared_statistics():
+    sensors, dt, steps = go1_push.SENSORS, go1_push.CTRL_DT, 50
+    state = _fake_state()
+
+    def episode(key):
+        """The readings of steps 1..steps of one episode on a still robot."""
+        def body(errors, count):
+            errors = S.advance_errors(sensors, errors, count, dt)
+            return errors, S.readings(sensors, state, errors, count)
+        _, out = jax.lax.scan(body, S.initial_errors(sensors, key), jnp.arange(1, steps + 1))
+        return out
+
+    run = jax.jit(jax.vmap(episode))
+    keys = jax.random.split(jax.random.key(11), 4000)
+    got = run(keys)
+    again = run(keys)
+    assert all(np.array_equal(got[n], again[n]) for n in sensors)  # the same key, the same
+    other = run(jax.random.split(jax.random.key(12), 4000))
+    assert not np.array_equal(got["gyro"], other["gyro"])
+    for name, s in sensors.items():
+        r = np.asarray(got[name], np.float64)  # (episodes, steps, ...)
+        if not (s.noise or s.bias or s.drift):
+            assert np.all(r == 0.0), name  # an exact sensor reads the truth
+            continue
+        # across episodes at one step: var = bias^2 + drift^2 t + noise^2
+        t = steps * dt
+        want = s.bias ** 2 + s.drift ** 2 * t + s.noise ** 2
+        var = r[:, -1].var(axis=0).mean()
+        assert abs(var / want - 1.0) < 0.1, (name, var, want)
+        # within an episode the bias stays: step-to-step differences hold noise and drift only
+        diff = np.diff(r, axis=1).var(axis=(0, 1)).mean()
+        assert abs(diff / (2 * s.noise ** 2 + s.drift ** 2 * dt + 1e-30) - 1.0) < 0.1, name
+        assert abs(r.mean()) < 5 * np.sqrt(want / r[:, -1].size) + 1e-9, name  # unbiased
+
+
+def test_the_critic_reads_the_privileged_state_and_the_exported_actor_does_not(tmp_path):
+    from limen.robot.policy import load_policy
+    from limen.task import Budget
+    from limen.training.config import config_for
+    from limen.training.evaluate import check, save_best_policy, with_privileged, _transitions
+    from limen.training.trainer import make_trainer
+
+    task = robot_task(reacher_reach.make())
+    checked = check(task, Interface(task.default_observation, task.default_reward))
+    observe, extra = with_privileged(task, checked, _transitions(task))
+    assert checked.obs_dim == 6 and extra == 6  # robot φ: 6 sensed; privileged: the sim φ
+    budget = Budget(cascade_steps=512, full_steps=512, cascade_threshold=0.0, seeds=1,
+                    num_envs=8, num_steps=16, eval_episodes=2, chunks=1)
+    cfg = config_for(task)
+    trainer = make_trainer(task, observe, checked.compute_reward, checked.obs_dim, budget, cfg,
+                           extra)
+    runner = trainer.init(jax.random.split(jax.random.key(0), 1))
+    actor, critic = runner.params["actor"][0]["w"], runner.params["critic"][0]["w"]
+    assert actor.shape[1] == 6 and critic.shape[1] == 12  # (seeds, inputs, hidden)
+    before = np.asarray(critic[0, 6:])
+    runner, _ = trainer.advance(runner)
+    after = np.asarray(runner.params["critic"][0]["w"][0, 6:])
+    assert not np.allclose(before, after)  # the privileged inputs shape the value
+    out = {"per_seed": [0.0]}
+    d = save_best_policy(tmp_path / "policy", task, Interface(task.default_observation,
+                         task.default_reward), checked, runner, out, cfg)
+    meta = json.loads((d / "policy.json").read_text())
+    assert meta["obs_dim"] == 6
+    policy = load_policy(d)
+    assert policy.obs_mean.shape == (6,)
+    action = policy.act(np.zeros(6, np.float32))  # φ alone runs the actor
+    assert action.shape == (2,) and np.all(np.abs(action) <= 1.0)
+
+
+def test_evolve_in_robot_mode_records_the_mode_and_evolves_sensor_programs(tmp_path):
+    out = tmp_path / "run"
+    r = subprocess.run([sys.executable, "-m", "limen.cli", "evolve", "--task", "reacher-reach",
+                        "--observe", "robot", "--mutator", "offline", "--iterations", "1",
+                        "--full-steps", "1024", "--cascade-steps", "1024", "--num-envs", "16",
+                        "--num-steps", "16", "--chunks", "1", "--seeds", "1",
+                        "--eval-episodes", "4", "--seconds", "600", "--out", str(out)],
+                       capture_output=True, text=True, timeout=700)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    assert json.loads((out / "run.json").read_text())["observe"] == "robot"
+    recs = [json.loads(x) for x in (out / "candidates.jsonl").read_text().splitlines()]
+    assert [x["id"] for x in recs] == ["c0000", "c0001"]
+    assert all(x["ok"] and x["observe"] == "robot" for x in recs), recs
+    assert recs[0]["observation"] == reacher_reach.ROBOT_OBSERVATION
+    child = (out / "code" / "c0001.py").read_text()
+    phi = child.split("def get_observation", 1)[1].split("def compute_reward", 1)[0]
+    assert "state.sensors" in phi and "state.info" not in phi
+    # a resumed run keeps its mode: asking for the other is refused, not mixed
+    r = subprocess.run([sys.executable, "-m", "limen.cli", "evolve", "--task", "reacher-reach",
+                        "--out", str(out), "--resume", "--iterations", "2", "--observe", "sim"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode != 0 and "keeps its mode (robot)" in r.stdout + r.stderr
+
+
+def test_a_native_rollout_in_robot_mode_reads_the_sensor_draws_of_mjx():
+    """limen.robot.rollout on the native twin: φ's sensor readings are the MJX robot task's
+    for the same seed (the same error draws on float64 physics), step by step."""
+    from limen.robot.policy import load_policy, save_policy
+    from limen.robot.rollout import interface_functions, rollout
+    from limen.training.mlp import init_policy
+
+    task = robot_task(reacher_reach.make(max_steps=12))
+    params = init_policy(jax.random.key(1), 6, 2, (16,))
+    params["actor"][-1]["w"] = params["actor"][-1]["w"] * 50.0  # actions far from 0
+    import tempfile
+    d = save_policy(tempfile.mkdtemp(), params, obs_dim=6, action_dim=2,
+                    config={"activation": "tanh", "discrete": False})
+    policy = load_policy(d)
+    iface = Interface(task.default_observation, task.default_reward)
+    traj = rollout(task, iface, policy, seed=4)
+    assert traj.sensed is not None and set(traj.sensed) == set(reacher_reach.SENSORS)
+    assert traj.sensed["joint_pos"].shape == (13, 2)  # T + 1 states
+
+    observe, _ = interface_functions(task, iface)
+    step = jax.jit(task.step)
+    state = jax.jit(task.reset)(jax.random.key(4))
+    for t in range(12):
+        seen = task.sense(state)
+        for n in reacher_reach.SENSORS:
+            np.testing.assert_allclose(traj.sensed[n][t], np.asarray(seen.sensors[n]),
+                                       atol=2e-4, err_msg=f"{n} at step {t}")
+        np.testing.assert_allclose(traj.obs[t], np.asarray(observe(seen)), atol=2e-4)
+        state = step(None, state, jnp.asarray(traj.action[t])).state
+    noisy = traj.sensed["joint_pos"] - traj.raw["qpos"]
+    assert 0.001 < np.std(noisy) < 0.02  # the encoders' noise (std 0.005) is in the readings
+
+
+def test_eval_transfer_rolls_the_policy_out_natively_in_robot_mode(tmp_path):
+    iface = tmp_path / "robot_default.py"
+    iface.write_text(reacher_reach.ROBOT_OBSERVATION + "\n\n" + reacher_reach.DEFAULT_REWARD)
+    r = subprocess.run([sys.executable, "-m", "limen.cli", "eval", "--task", "reacher-reach",
+                        "--observe", "robot", "--interface", str(iface), "--transfer", "3",
+                        "--full-steps", "1024", "--cascade-steps", "1024", "--num-envs", "16",
+                        "--num-steps", "16", "--chunks", "1", "--seeds", "1",
+                        "--eval-episodes", "4", "--json"],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    result = json.loads(r.stdout)
+    moved = result["transfer"]
+    assert moved["episodes"] == 3 and moved["observe"] == "robot", moved
+    assert 0.0 <= moved["success"] <= 1.0 and moved["mean_steps"] == 100
