@@ -62,7 +62,7 @@ def go1_case():
 
 @pytest.mark.parametrize("expr, field", [
     ('state.info["push_force"] / 100.0', 'state.info["push_force"]'),
-    ("state.data.qpos[:2]", "state.data.qpos[:2]"),
+    ("state.data.qpos[:2]", "state.data.qpos"),
     ('state.sensors["push_force"]', "state.sensors['push_force']"),
 ])
 def test_a_robot_phi_that_reads_what_the_robot_cannot_sense_is_refused(go1_case, expr, field):
@@ -274,3 +274,26 @@ def test_eval_transfer_rolls_the_policy_out_natively_in_robot_mode(tmp_path):
     moved = result["transfer"]
     assert moved["episodes"] == 3 and moved["observe"] == "robot", moved
     assert 0.0 <= moved["success"] <= 1.0 and moved["mean_steps"] == 100
+
+
+def test_check_task_checks_the_robot_default_and_every_sensor_feature():
+    import dataclasses
+
+    from limen.authoring.check import check_robot
+    from limen.authoring.check_report import TaskReport
+
+    sim = reacher_reach.make()
+    trans = native_transitions(sim, episodes=1, steps=40)
+    report = TaskReport(sim.name, sim.name, sim.family)
+    check_robot(report, sim, trans)
+    found = report.of("robot")
+    assert found and all(f.status == "ok" for f in found), [f.detail for f in found]
+    assert {"robot_observation", "to_target", "joint_pos"} <= {f.name for f in found}
+    # a robot feature that reads simulator state is a finding naming it and the field
+    hints = {**sim.offline, "robot_features": {**sim.offline["robot_features"],
+                                               "cheat": (1, 'state.info["dist"]')}}
+    broken = dataclasses.replace(sim, offline=hints)
+    report = TaskReport(sim.name, sim.name, sim.family)
+    check_robot(report, broken, trans)
+    bad = [f for f in report.of("robot") if f.status == "fail"]
+    assert [f.name for f in bad] == ["cheat"] and 'state.info["dist"]' in bad[0].detail

@@ -30,6 +30,7 @@ LAUNCH_FILES = {"evolve.launch.py": {"evolve", "sim"}, "deploy.launch.py": {"phi
                 "replay.launch.py": {"replay", "phi"}}
 CONFIG_FILES = {"evolve.yaml": "evolve", "sim.yaml": "sim", "phi.yaml": "phi",
                 "replay.yaml": "replay"}
+ROBOT_FILES = {"go1.yaml": "phi", "panda.yaml": "phi"}  # phi on a robot's own topics
 NODE_NAME = {"evolve": "limen_evolve", "sim": "limen_sim", "phi": "limen_phi",
              "replay": "limen_replay"}
 # The names a launch file may import and the keywords it may pass, as in launch 3.4.3 and
@@ -136,7 +137,7 @@ def test_launch_and_parameter_files_are_installed_where_the_ament_index_finds_th
     monkeypatch.setenv("AMENT_PREFIX_PATH", ws["env"]["AMENT_PREFIX_PATH"])
     share = get_package_share_directory("limen_ros")  # as the launch files find their config
     assert os.path.samefile(share, ws["share"])
-    for folder, names in (("launch", LAUNCH_FILES), ("config", CONFIG_FILES)):
+    for folder, names in (("launch", LAUNCH_FILES), ("config", {**CONFIG_FILES, **ROBOT_FILES})):
         installed = {p.name: p.read_bytes() for p in (ws["share"] / folder).iterdir()}
         source = {p.name: p.read_bytes() for p in (SRC / folder).iterdir()}
         assert set(installed) == set(names) and installed == source, folder
@@ -251,3 +252,33 @@ def test_evolve_node_refuses_a_preset_the_task_lacks_and_writes_nothing(ws, tmp_
     log = nodes.log("evolve")
     assert "ppo:=fastest" in log and "no trainer preset 'fastest'" in log and "paper" in log
     assert not (tmp_path / "run" / "run.json").exists()
+
+
+@pytest.mark.parametrize("yaml_name,task", [("go1.yaml", "go1-push"), ("panda.yaml", "panda-track")])
+
+def test_a_robots_parameter_file_starts_phi_on_that_robots_topics(ws, tmp_path, yaml_name, task):
+    """config/go1.yaml and config/panda.yaml (robot mode, README "Deploy on a robot"): phi
+    declares every parameter the file sets, takes its values and stays up."""
+    pytest.importorskip("mujoco")
+    from limen.safety.program import Interface, exported
+    from limen.task import load_task
+
+    t = load_task(task, "robot")
+    iface = tmp_path / "robot_default.py"
+    iface.write_text(exported(Interface(t.default_observation, t.default_reward), "robot",
+                              t.constants))
+    doc = yaml.safe_load((ws["share"] / "config" / yaml_name).read_text())
+    given = doc["limen_phi"]["ros__parameters"]
+    assert given["task"] == task and given["observe"] == "robot"
+    assert {f"{m}_topic" for m in t.sensor_messages} <= set(given)
+    domain = DOMAIN + 4 + list(ROBOT_FILES).index(yaml_name)  # past `started`'s, <= 230
+    nodes = Nodes(ws["env"], domain, tmp_path)
+    try:
+        proc = _start(nodes, "phi", "phi", ws["share"] / "config" / yaml_name,
+                      interface=str(iface))
+        got = _reported(domain, NODE_NAME["phi"], 180)
+        assert proc.poll() is None, nodes.log("phi")[-3000:]
+    finally:
+        nodes.close()
+    for k, v in given.items():
+        assert got[k] == v, (k, got[k], v)

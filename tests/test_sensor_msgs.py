@@ -118,7 +118,7 @@ def test_encode_matches_rosbags_and_decode_inverts_it(task):
     for _ in range(3):
         r = _readings(mod.SENSORS, rng)
         if "time" in r:
-            r["time"] = np.float32(2.5)  # the clock: STAMP is 2.5 s after START
+            r["time"] = np.float32((STAMP - START) / 1e9)  # the clock: the stamp's
         encoded = sm.encode(r, STAMP, START)
         assert [n for n, _, _ in encoded] == sm.names
         for name, ros_type, data in encoded:
@@ -207,21 +207,20 @@ def test_node_supplied():
 
 
 def test_clock_rides_on_the_stamp():
+    """The clock is no value on the wire: every message of a step has the step's stamp,
+    and decoding gives (stamp - start) / 1e9 (so a step's messages assemble by stamp)."""
     mod = _task("panda_track")
     sm = SensorMessages(mod.SENSORS, mod.SENSOR_MESSAGES, joint_names={
         "gripper_states": ["finger_left", "finger_right"]})
     r = _readings(mod.SENSORS, np.random.default_rng(4))
     for t in (0.0, 0.01, 1.234567, 12.5):
-        r["time"] = np.float64(t)
-        out = dict((n, d) for n, _, d in sm.encode(r, START, START))
-        back = TS.deserialize_cdr(out["target"], "geometry_msgs/msg/PointStamped")
-        stamp = back.header.stamp.sec * 10**9 + back.header.stamp.nanosec
-        assert stamp == START + round(t * 1e9)
-        values, got = sm.decode("target", out["target"], START)
-        assert got == stamp and values["time"].shape == () and abs(values["time"] - t) < 1e-9
+        r["time"] = np.float32(99.0)  # ignored: the stamp carries the clock
+        stamp_ns = START + round(t * 1e9)
+        out = dict((n, d) for n, _, d in sm.encode(r, stamp_ns, START))
+        for name, data in out.items():
+            values, got = sm.decode(name, data, START)
+            assert got == stamp_ns, name
+        values, _ = sm.decode("target", out["target"], START)
+        assert values["time"].shape == () and abs(values["time"] - t) < 1e-9
         fingers = TS.deserialize_cdr(out["gripper_states"], "sensor_msgs/msg/JointState")
         assert fingers.name == ["finger_left", "finger_right"]
-    # without the reading the message takes the step's stamp, and decode gives the clock
-    del r["time"]
-    out = dict((n, d) for n, _, d in sm.encode(r, START + 3 * 10**9, START))
-    assert abs(sm.decode("target", out["target"], START)[0]["time"] - 3.0) < 1e-12

@@ -52,6 +52,7 @@ def check_task(name: str) -> TaskReport:
     default = check_default(report, task, transitions)
     check_hints(report, task, transitions, default)
     check_contract(report, task, transitions)
+    check_robot(report, task, transitions)
     report.seconds = time.perf_counter() - t0
     return report
 
@@ -90,6 +91,54 @@ def check_default(report, task, transitions):
     for note in program.notes:
         report.add("default", "default", "interface", "note", note)
     return program
+
+
+def check_robot(report, task, transitions) -> None:
+    """Robot mode (limen/robot/mode.py), where the task declares sensors: the contract and
+    its messages, the robot default φ and every sensor feature of the hints, checked on
+    the sampled states with an episode's sensor errors drawn onto them."""
+    if not task.sensors:
+        if task.family == "mujoco":
+            report.add("robot", "sensors", "SENSORS", "note", "no SENSORS: no robot mode "
+                       "(--observe robot); see limen/authoring/sensors.py")
+        return
+    import jax
+
+    from limen.robot.mode import add_sensor_errors, robot_task
+    from limen.robot.robot_bags import sensor_messages
+
+    try:
+        robot = robot_task(task)
+        if task.sensor_messages:
+            sensor_messages(robot)
+    except ValueError as e:
+        report.add("robot", "sensors", "SENSORS", "fail", str(e))
+        return
+    if transitions is None:
+        report.add("robot", "sensors", "SENSORS", "skip", "no sampled states")
+        return
+    key = jax.random.key(0)
+    states, actions, nxt = transitions
+    sensed = (add_sensor_errors(robot, states, key), actions, add_sensor_errors(robot, nxt, key))
+    program, why = checked(Interface(robot.default_observation, robot.default_reward), robot,
+                           sensed)
+    report.add("robot", "robot_observation", "robot_observation", "ok" if program else "fail",
+               why or f"the robot default φ: {program.obs_dim} values from "
+                      f"{len(robot.sensors)} sensors")
+    from limen.mutators.offline import LIBRARIES
+    library = LIBRARIES.get(task.family)
+    if library is None or not robot.offline:
+        return
+    from limen.authoring.check_programs import ZERO_REWARD
+    for name in library.feature_names(robot.offline):
+        try:
+            source = library.render({"obs": [name], "reward": {}}, robot.offline)
+        except Exception as e:
+            report.add("robot", name, "robot_features", "fail", f"rendering failed: {e}")
+            continue
+        program, why = checked(Interface(source, ZERO_REWARD), robot, sensed)
+        report.add("robot", name, "robot_features", "ok" if program else "fail",
+                   why or "a sensor feature")
 
 
 __all__ = ["TaskLoadError", "TaskReport", "check_task", "format_report", "load"]

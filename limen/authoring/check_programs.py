@@ -28,7 +28,8 @@ def compute_reward(state, action, next_state):
 def checked(interface: Interface, task, transitions):
     """(Checked, None) where every stage passes, else (None, "[stage] why")."""
     try:
-        return check_interface(interface, task.constants, lambda: transitions), None
+        return check_interface(interface, task.constants, lambda: transitions, task.sense,
+                               task.sensors), None
     except Rejected as e:
         return None, f"[{e.stage}] {e.message}"
 

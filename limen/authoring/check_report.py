@@ -13,6 +13,7 @@ SECTIONS = {
     "genome": "default genome",
     "gamma": "gamma",
     "success": "success contract",
+    "robot": "robot mode",
 }
 STATUSES = ("ok", "fail", "note", "skip")  # note: worth knowing, not wrong; skip: not run
 
@@ -67,7 +68,7 @@ def _summary(found: list[Finding]) -> str:
         return "-"
     if all(f.status == "skip" for f in found):
         return "skipped: " + found[0].detail
-    if found[0].section in ("features", "terms"):
+    if found[0].section in ("features", "terms", "robot"):
         checked = {f.name for f in found if f.status in ("ok", "fail")}
         broken = sorted({f.name for f in fails})
         text = f"{len(checked) - len(broken)} ok / {len(broken)} broken"

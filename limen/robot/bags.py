@@ -139,15 +139,25 @@ def encode_obs(obs) -> bytes:
 
 def write_bag(path, traj: Trajectory, task: str, dt: float = 0.05, start_ns: int = 0,
               joint_names=None) -> Path:
-    """One trajectory as one rosbag2 MCAP bag directory (metadata.yaml + .mcap)."""
+    """One trajectory as one rosbag2 MCAP bag directory (metadata.yaml + .mcap). A
+    robot-mode trajectory (``traj.sensed``) goes as the robot's standard messages plus
+    the simulator's privileged fields (:mod:`limen.robot.robot_bags`)."""
     from rosbags.rosbag2 import StoragePlugin, Writer
 
     path = Path(path)
-    enc, ts = Encoder(task, traj.raw.keys(), joint_names), _typestore()
     start_ns = start_ns or 1_700_000_000 * 10**9
+    ts = _typestore()
+    robot = {}
+    if traj.sensed is not None:
+        from limen.robot.robot_bags import RobotEncoder
+        from limen.task import load_task
+        enc = RobotEncoder(load_task(task, "robot"), list(traj.raw.keys()), start_ns)
+        robot = {"observe": "robot", "start_ns": str(start_ns)}
+    else:
+        enc = Encoder(task, traj.raw.keys(), joint_names)
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
         meta = {"task": task, "steps": str(traj.steps), "success": str(bool(traj.success)).lower(),
-                "dt": repr(float(dt)), "raw_fields": ",".join(traj.raw.keys()),
+                "dt": repr(float(dt)), "raw_fields": ",".join(traj.raw.keys()), **robot,
                 **{k: str(v) for k, v in traj.meta.items()}}
         for k, v in meta.items():
             w.set_custom_data(f"limen.{k}", v)
@@ -180,9 +190,13 @@ def read_bag(path) -> Trajectory:
     with Reader(path) as r:
         task = custom["task"]
         series: dict[str, list] = {}
+        robot = custom.get("observe") == "robot"
         for conn, _, data in r.messages():
-            msg = ts.deserialize_cdr(data, conn.msgtype)
             name = conn.topic.removeprefix(topic(task, ""))
+            if robot and name.startswith("robot/"):  # decoded below, by the task's mapping
+                series.setdefault(name, []).append(bytes(data))
+                continue
+            msg = ts.deserialize_cdr(data, conn.msgtype)
             if conn.msgtype == "sensor_msgs/msg/JointState":
                 series.setdefault("qpos", []).append(np.asarray(msg.position))
                 series.setdefault("qvel", []).append(np.asarray(msg.velocity))
@@ -191,14 +205,20 @@ def read_bag(path) -> Trajectory:
             else:
                 shape = tuple(d.size for d in msg.layout.dim)  # () for a scalar
                 series.setdefault(name, []).append(np.asarray(msg.data).reshape(shape))
-    raw = {}
+    raw, sensed = {}, None
     for name in custom.get("raw_fields", "").split(","):
         if name:
-            key = name if name in JOINT_FIELDS else f"raw/{name}"
+            key = (f"privileged/{name}" if robot else
+                   name if name in JOINT_FIELDS else f"raw/{name}")
             raw[name] = np.stack(series[key])
     action = np.stack(series["action"])
+    if robot:
+        from limen.robot.robot_bags import decode_sensed
+        from limen.task import load_task
+        sensed = decode_sensed(load_task(task, "robot"), series, int(custom["start_ns"]),
+                               action)
     return Trajectory(raw=raw, obs=np.stack(series["obs"]).astype(np.float32),
                       action=action[:, 0] if action.shape[1] == 1 else action,
                       reward=np.asarray(series["reward"], np.float32),
                       success=custom.get("success") == "true",
-                      meta={k: v for k, v in custom.items()})
+                      meta={k: v for k, v in custom.items()}, sensed=sensed)

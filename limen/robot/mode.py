@@ -13,7 +13,6 @@ what the critic sees besides φ. Gridworlds observe their whole state either way
 from __future__ import annotations
 
 import dataclasses
-import re
 from typing import NamedTuple
 
 from limen.authoring.sensors import (SENSOR_STATE_KEY, advance_errors, check_sensors,
@@ -47,9 +46,9 @@ def sensor_list(sensors: dict) -> str:
     return ", ".join(f"{n} {tuple(s.shape)}" for n, s in sensors.items())
 
 
-def not_sensed_message(what: str, source: str, sensors: dict, error: Exception) -> str:
-    """Why a robot-mode φ failed on a state field: the field(s) it read, and the sensors."""
-    reads = sorted(set(_simulator_reads(source)))
+def not_sensed_message(what: str, sensors: dict, error: Exception, reads=()) -> str:
+    """Why a robot-mode φ failed on a state field: the fields it read (``reads``, from
+    :func:`simulator_reads`), and the sensors it may read instead."""
     if isinstance(error, KeyError):
         field = f'state.sensors[{error.args[0]!r}]'
         why = "which is not a sensor of this robot"
@@ -61,16 +60,59 @@ def not_sensed_message(what: str, source: str, sensors: dict, error: Exception) 
             "simulator state; φ is what runs on the robot.")
 
 
-_READS = (re.compile(r"\.info\s*\[\s*(['\"])(\w+)\1\s*\]"),
-          re.compile(r"\.data\s*\.\s*(\w+)(\s*\[[^\]\n]*\])?"))
+class _Reads:
+    """A state's stand-in that notes each field φ reads (``state.data.qpos``,
+    ``state.info["push_force"]``), however φ reaches it (``info = state.info`` too)."""
+
+    def __init__(self, state, seen: list):
+        self._state, self._seen = state, seen
+
+    @property
+    def data(self):
+        return _Fields(self._state.data, "state.data.", self._seen)
+
+    @property
+    def info(self):
+        return _Fields(self._state.info, "state.info", self._seen)
+
+    def __getattr__(self, name):
+        if name.startswith("__"):
+            raise AttributeError(name)
+        self._seen.append(f"state.{name}")
+        return getattr(self._state, name)
 
 
-def _simulator_reads(source: str):
-    """The ``state.info[...]`` and ``state.data.X[...]`` expressions in φ's source."""
-    for m in _READS[0].finditer(source):
-        yield f'state.info["{m.group(2)}"]'
-    for m in _READS[1].finditer(source):
-        yield f"state.data.{m.group(1)}{(m.group(2) or '').strip()}"
+class _Fields:
+    def __init__(self, inner, prefix: str, seen: list):
+        self._inner, self._prefix, self._seen = inner, prefix, seen
+
+    def _note(self, text: str):
+        if text not in self._seen:
+            self._seen.append(text)
+
+    def __getattr__(self, name):
+        if name.startswith("__"):
+            raise AttributeError(name)
+        self._note(f"{self._prefix}{name}")
+        return getattr(self._inner, name)
+
+    def __getitem__(self, key):
+        self._note(f'{self._prefix}["{key}"]')
+        return self._inner[key]
+
+    def get(self, key, default=None):
+        self._note(f'{self._prefix}["{key}"]')
+        return self._inner.get(key, default)
+
+
+def simulator_reads(fn, state) -> list[str]:
+    """The simulator fields ``fn`` (a φ) reads from ``state``, in the order it reads them."""
+    seen: list[str] = []
+    try:
+        fn(_Reads(state, seen))
+    except Exception:  # what it read before it failed is what we want to know
+        pass
+    return seen
 
 
 def sensor_features(task) -> dict:
@@ -113,6 +155,20 @@ privileged state; the policy that ships sees φ alone.
 """
 
 
+def check_node_supplied(task) -> None:
+    """A sensor that no message carries is one the robot-side node knows itself: the
+    action it sent last. So it must have the action's shape."""
+    if not task.sensor_messages:
+        return
+    carried = {n for _, fields in task.sensor_messages.values() for n in fields.values()}
+    for name, s in task.sensors.items():
+        if name not in carried and tuple(s.shape) != (task.action_dim,):
+            raise ValueError(f"task {task.name}: sensor {name!r} is in no SENSOR_MESSAGES "
+                             "entry, so the robot-side node must supply it, and the one value "
+                             f"it knows is its last action ({task.action_dim},), not "
+                             f"{tuple(s.shape)}")
+
+
 def robot_task(task):
     """``task`` in robot mode (a new Task; ``task`` is unchanged)."""
     if task.observe == "robot":
@@ -126,6 +182,7 @@ def robot_task(task):
         raise ValueError(f"task {task.name} has sensors but no robot_observation: the default "
                          "φ of robot mode, over state.sensors")
     check_sensors(task.sensors)
+    check_node_supplied(task)
     import jax
 
     sensors, dt = task.sensors, float(task.constants["CTRL_DT"])

@@ -258,7 +258,8 @@ def score(bag, interface_path, task_name: str | None = None) -> dict:
     from limen.task import load_task
 
     traj = read_bag(bag)
-    task = load_task(task_name or traj.meta["task"])
+    robot = traj.sensed is not None  # φ read the robot's messages, R the privileged state
+    task = load_task(task_name or traj.meta["task"], "robot" if robot else "sim")
     _, _, obs_j, rew_j = load_interface(interface_path, task)
     names = list(task_raw_fields(task))
     raw = {k: traj.raw[k] for k in names}
@@ -266,7 +267,13 @@ def score(bag, interface_path, task_name: str | None = None) -> dict:
     T = traj.steps
     # T+1 raw rows: every reward can be recomputed; T rows (older bags): all but the last.
     n = T if len(next(iter(raw.values()))) > T else max(T - 1, 0)
-    obs = np.asarray(jax.vmap(obs_j)({k: v[:T] for k, v in raw.items()}), np.float32)
+    if robot:
+        from limen.robot.mode import Sensed
+        phi = jax.jit(lambda s: _observation_fn(Path(interface_path).read_text(), task)(
+            Sensed(s)))
+        obs = np.asarray(jax.vmap(phi)({k: v[:T] for k, v in traj.sensed.items()}), np.float32)
+    else:
+        obs = np.asarray(jax.vmap(obs_j)({k: v[:T] for k, v in raw.items()}), np.float32)
     if n:
         cur = {k: v[:n] for k, v in raw.items()}
         nxt = {k: v[1:n + 1] for k, v in raw.items()}
@@ -276,7 +283,7 @@ def score(bag, interface_path, task_name: str | None = None) -> dict:
     success = bool(_hook(task, "success_from_raw")({**raw, "action": act}))
     recorded = traj.meta.get("success") == "true"
     out = {"bag": str(bag), "task": task.name, "candidate": traj.meta.get("candidate"),
-           "steps": T, "obs_dim": int(obs.shape[1]),
+           "observe": task.observe, "steps": T, "obs_dim": int(obs.shape[1]),
            "obs_max_abs_diff": float(np.max(np.abs(obs - traj.obs))) if T else 0.0,
            "reward_max_abs_diff": float(np.max(np.abs(rew - traj.reward[:n]))) if n else 0.0,
            "success": success, "recorded_success": recorded,
@@ -284,3 +291,61 @@ def score(bag, interface_path, task_name: str | None = None) -> dict:
     out["match"] = (success == recorded and out["obs_max_abs_diff"] < 1e-5
                     and out["reward_max_abs_diff"] < 1e-5)
     return out
+
+
+def refuse_unsensed(text: str, task) -> None:
+    """Raise ValueError where a φ reads anything but the task's sensors: an interface
+    evolved in sim mode that reads simulator state cannot run on the robot's messages."""
+    import jax
+    import jax.numpy as jnp
+
+    from limen.robot.mode import NotSensed, Sensed, not_sensed_message, simulator_reads
+
+    fn = _observation_fn(text, task)
+    zeros = Sensed({n: jnp.zeros(s.shape, jnp.float32) for n, s in task.sensors.items()})
+    try:
+        jax.eval_shape(fn, zeros)
+    except (NotSensed, KeyError) as e:
+        reads = ()
+        if isinstance(e, NotSensed):  # which fields: φ on a state of zeros, noting its reads
+            fields = task_raw_fields(task)
+            state = task.state_from_raw({k: np.zeros(shape, dtype)
+                                         for k, (shape, dtype) in fields.items()})
+            reads = simulator_reads(fn, state)
+        raise ValueError(not_sensed_message("this interface's get_observation(state)",
+                                            task.sensors, e, reads) +
+                         " It was evolved in sim mode (limen evolve --observe sim); evolve it "
+                         "with --observe robot to deploy it here.") from None
+
+
+class SensedPhi:
+    """A robot-mode φ compiled ahead of time over one frame of sensor readings: the
+    message-carried sensors in ``layout``'s buffers (float64, as decoded), and the
+    node-supplied ones (the last action sent) as one more array."""
+
+    def __init__(self, path, task, layout: FrameLayout, node_supplied=()):
+        import jax
+        import jax.numpy as jnp
+
+        from limen.robot.mode import Sensed
+        from limen.safety.program import Interface, check_static
+
+        text = Path(path).read_text()
+        check_static(Interface.from_text(text))
+        refuse_unsensed(text, task)
+        observe, unpack = _observation_fn(text, task), layout.unpack
+        names, self.layout = tuple(node_supplied), layout
+        self.n_action = task.action_dim or 1
+
+        def phi(last_action, *buffers):
+            values = {n: v.astype(jnp.float32) for n, v in unpack(buffers).items()}
+            values.update({n: last_action for n in names})
+            return observe(Sensed({n: values[n] for n in task.sensors}))
+
+        specs = [jax.ShapeDtypeStruct((n,), d) for n, d in zip(layout.sizes, layout.dtypes)]
+        act = jax.ShapeDtypeStruct((self.n_action,), jnp.float32)
+        self.compiled = jax.jit(phi).lower(act, *specs).compile()
+        self.obs_dim = int(self.compiled.out_info.shape[0])
+
+    def __call__(self, buffers, last_action) -> np.ndarray:
+        return np.asarray(self.compiled(last_action, *buffers))

@@ -186,9 +186,9 @@ class SensorMessages:
     # -- encoding -------------------------------------------------------------------------
 
     def encode(self, readings: dict, stamp_ns: int, start_ns: int = 0) -> list:
-        """[(message name, ROS type, CDR bytes)] for every message. A message carrying a
-        ``clock`` is stamped ``start_ns + clock`` when ``readings`` has it, else with
-        ``stamp_ns`` like the rest."""
+        """[(message name, ROS type, CDR bytes)] for every message, all stamped
+        ``stamp_ns``: a ``clock`` reading is not written, it *is* the stamp (one step's
+        messages share a stamp, so the robot-side node can assemble them by it)."""
         return [(n, m.type, self._encode(m, readings, stamp_ns, start_ns))
                 for n, m in self._messages.items()]
 
@@ -203,8 +203,6 @@ class SensorMessages:
         return v.reshape(-1)
 
     def _encode(self, m, readings, stamp_ns, start_ns):
-        if m.clock is not None and m.clock in readings:
-            stamp_ns = start_ns + round(float(readings[m.clock]) * 1e9)
         b = Builder().raw(_I32U32.pack(stamp_ns // 10**9, stamp_ns % 10**9), 4)
         b.string(m.frame_id)
         if m.type == _JOINT:

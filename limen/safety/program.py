@@ -265,10 +265,11 @@ def trace_interface(interface: Interface, constants: dict, transitions, sense=No
     try:
         obs = jax.eval_shape((lambda s: obs_fn(sense(s))) if sense else _robot_side(obs_fn), one)
     except Exception as e:
-        from limen.robot.mode import NotSensed, not_sensed_message
+        from limen.robot.mode import NotSensed, not_sensed_message, simulator_reads
         if sense is not None and isinstance(e, (KeyError, NotSensed)):
+            reads = simulator_reads(obs_fn, one) if isinstance(e, NotSensed) else ()
             raise Rejected("sensors", not_sensed_message(
-                "get_observation(state)", interface.observation, sensors or {}, e)) from None
+                "get_observation(state)", sensors or {}, e, reads)) from None
         raise _explain_trace_error(e, "get_observation(state)") from None
     if not hasattr(obs, "shape"):
         raise Rejected("shape", f"get_observation returned {type(obs).__name__}; return one "

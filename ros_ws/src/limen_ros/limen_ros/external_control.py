@@ -11,7 +11,10 @@ step 1 on, as step 0 waits on discovery);
 ``rate`` 0: lockstep, each step waits for its action. A state not yet
 answered is re-sent every ``resend_s`` (discovery may lose the first).
 With ``raw_frame`` each state also goes out as one message (``limen.robot.raw_frame``, for
-``phi -p input:=frame``). At the end: the final state, then the outcome on ``/limen/status/sim`` and, with
+``phi -p input:=frame``). With ``observe:=robot`` a state goes out as what the robot's
+drivers publish instead: the task's sensors, read by its sensor model (the same draws as
+``limen.robot.rollout`` for the seed), as standard messages on ``<message>_topic``
+(``limen.robot.robot_bags``); the bag then holds those and the privileged state apart. At the end: the final state, then the outcome on ``/limen/status/sim`` and, with
 ``out``, ``<out>/episode-<seed>.json`` and a bag of the episode (obs as φ published them,
 reward from ``interface`` if given, else 0).
 """
@@ -53,9 +56,20 @@ class ExternalControl:
         if not p["task"]:
             raise SystemExit("sim: control:=external needs -p task:=NAME")
         self.node, self.p = node, p
-        self.task = task = load_task(p["task"])
+        self.task = task = load_task(p["task"], p["observe"])
         self.episode = Episode(task, p["seed"], p["steps"] or None)
         self.encoder = Encoder(task.name, task_raw_fields(task).keys())
+        self.start_ns = time.time_ns()
+        self.robot = None
+        if task.observe == "robot":  # the robot's messages: limen.robot.robot_bags
+            from limen.robot.robot_bags import RobotEncoder, robot_topic
+            from limen.robot.rollout import Sensing
+            self.robot = RobotEncoder(task, list(task_raw_fields(task)), self.start_ns)
+            self.sensing, self.readings = Sensing(task, self.episode.start), {}
+            self.robot_topics = {
+                robot_topic(task.name, m): node.declare_parameter(
+                    f"{m}_topic", robot_topic(task.name, m)).value
+                for m in self.robot.messages.names}
         self.frame = None  # raw_frame:=true: each state also as one message (limen.robot.raw_frame)
         if p["raw_frame"]:
             from limen.robot import raw_frame
@@ -63,7 +77,6 @@ class ExternalControl:
             self.frame = (raw_frame, FrameLayout(task_raw_fields(task)), node.create_publisher(
                 Float64MultiArray, topic(task.name, raw_frame.TOPIC), STREAM_QOS))
         self.dt_ns = round(task.constants.get("CTRL_DT", 0.05) * 1e9)
-        self.start_ns = time.time_ns()
         self.actions: dict = {}  # stamp (or None) -> action values
         self.obs: dict = {}  # stamp -> φ as published
         self.applied, self.missed, self.resent = [], 0, 0
@@ -90,9 +103,17 @@ class ExternalControl:
         from limen.robot.bags import Trajectory
 
         self.published.setdefault(stamp, time.monotonic())
-        one = Trajectory({k: np.asarray(v)[None] for k, v in raw.items()},
-                         np.zeros((0, 1), np.float32), np.zeros(0), np.zeros(0), False)
-        for tp, msgtype, data in self.encoder.step(one, 0, stamp, stamped=True):
+        if self.robot is not None:
+            if stamp not in self.readings:  # read once: a re-send repeats the same readings
+                state = self.task.state_from_raw(raw)
+                self.readings[stamp] = self.sensing.read(state).sensors
+            messages = [(self.robot_topics[tp], t, d)
+                        for tp, t, d in self.robot.sensors(self.readings[stamp], stamp)]
+        else:
+            one = Trajectory({k: np.asarray(v)[None] for k, v in raw.items()},
+                             np.zeros((0, 1), np.float32), np.zeros(0), np.zeros(0), False)
+            messages = self.encoder.step(one, 0, stamp, stamped=True)
+        for tp, msgtype, data in messages:
             if tp not in self.pubs:
                 pkg, _, name = msgtype.split("/")
                 cls = getattr(importlib.import_module(f"{pkg}.msg"), name)
@@ -200,7 +221,8 @@ class ExternalControl:
         reward = self._rewards(raw, action)
         path = Path(self.p["out"]) / f"episode-{self.p['seed']}"
         traj = Trajectory(raw, obs.astype(np.float32), action, reward, bool(metric["success"]),
-                          {"candidate": "external", "seed": str(self.p["seed"])})
+                          {"candidate": "external", "seed": str(self.p["seed"])},
+                          sensed=self.sensing.stacked() if self.robot is not None else None)
         write_bag(path, traj, self.task.name, dt=self.dt_ns / 1e9, start_ns=self.start_ns)
         return str(path)
 

@@ -45,7 +45,7 @@ class Phi(Node):
             ("task", "gridworld-easy"), ("interface", ""), ("policy", ""), ("obs_topic", ""),
             ("max_skew_s", 0.5), ("warn_period_s", 2.0), ("sync", "stamp"),
             ("executor", "events"), ("sample", "auto"), ("seed", 0), ("input", "fields"),
-            ("rt_priority", 0)]}
+            ("rt_priority", 0), ("observe", "sim")]}
         if not p["interface"]:
             raise SystemExit("phi: set -p interface:=runs/NAME/best_interface.py")
         if p["sync"] not in ("stamp", "arrival"):
@@ -58,11 +58,20 @@ class Phi(Node):
                 os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(p["rt_priority"]))
             except (OSError, AttributeError) as e:
                 self.get_logger().warning(f"rt_priority refused ({e}): normal scheduling")
-        task = load_task(p["task"])
-        self.fields = task_raw_fields(task)
-        self.assembler = FrameAssembler(self.fields, p["max_skew_s"])
-        self.phi = FramePhi(p["interface"], task, self.assembler.layout)
+        if p["observe"] not in ("sim", "robot"):
+            raise SystemExit(f"phi: observe must be sim or robot, not {p['observe']!r}")
+        self.robot = p["observe"] == "robot"
+        task = load_task(p["task"], p["observe"])
         self.use_stamps = p["sync"] == "stamp"
+        if self.robot:  # the robot's own messages in: limen_ros.robot_input
+            from limen_ros.robot_input import RobotInput
+            self.input = RobotInput(self, task, p)
+            self.assembler, self.phi = self.input.assembler, self.input.phi
+            self.fields = self.assembler.fields
+        else:
+            self.fields = task_raw_fields(task)
+            self.assembler = FrameAssembler(self.fields, p["max_skew_s"])
+            self.phi = FramePhi(p["interface"], task, self.assembler.layout)
         self.arrays_stamped = False  # did the last raw array carry a stamp?
         self.policy = self._load_policy(p["policy"]) if p["policy"] else None
         # discrete actions drawn from the policy, one draw per frame, as limen.robot.rollout does
@@ -78,7 +87,9 @@ class Phi(Node):
         self.pub_status = self.create_publisher(String, STATUS + "/phi", 10)
         # raw=True: the callbacks get CDR bytes and decode them (limen.robot.cdr_decode), far
         # cheaper than rclpy's message objects
-        if p["input"] == "frame":  # one message a step (limen.robot.raw_frame)
+        if self.robot:
+            pass  # RobotInput subscribed to the robot's topics
+        elif p["input"] == "frame":  # one message a step (limen.robot.raw_frame)
             from limen.robot.raw_frame import TOPIC, FrameReader
             self.reader = FrameReader(self.assembler.layout)
             self.create_subscription(Float64MultiArray, topic(task.name, TOPIC), self._on_frame,
@@ -87,7 +98,7 @@ class Phi(Node):
             self.create_subscription(JointState, raw_field_topic(task.name, "qpos"),
                                      self._on_joints, STREAM_QOS, raw=True)
         for name, (_, dtype) in self.fields.items():
-            if name in JOINT_FIELDS or p["input"] == "frame":
+            if name in JOINT_FIELDS or p["input"] == "frame" or self.robot:
                 continue
             kind, wire = (Float64MultiArray, "d") if dtype.kind == "f" else (Int32MultiArray, "i")
             self.create_subscription(kind, raw_field_topic(task.name, name),
@@ -156,7 +167,7 @@ class Phi(Node):
 
     def _emit(self, buffers, stamp, t0):
         try:
-            obs = self.phi(buffers)
+            obs = self.phi(buffers, self.input.last_action) if self.robot else self.phi(buffers)
         except Exception as e:  # φ failing on odd (but well-formed) input: drop the frame
             self.assembler.counts["phi_error"] = self.assembler.counts.get("phi_error", 0) + 1
             self._warn(f"φ raised {type(e).__name__}: {e}")
@@ -166,6 +177,8 @@ class Phi(Node):
             act = self.policy.act(obs, self.rng) if self.rng is not None else self.policy.act(obs)
             act = np.asarray(act, np.float32).reshape(-1)
             self.pub_act.publish(cdr.multiarray("action", act, np.float32, stamp))
+            if self.robot:  # the node-supplied sensor of the next frame: the action it sent
+                self.input.sent(act)
         self.latency.append(time.perf_counter() - t0)
 
 

@@ -52,7 +52,7 @@ class Sim(Node):
             ("rate", 0.0), ("workers", 1), ("devices", ""), ("workers_per_device", 1),
             # control:=external steps one episode on published actions (external_control.py)
             ("control", "jobs"), ("seed", 0), ("steps", 0), ("action_topic", ""),
-            ("resend_s", 0.5), ("interface", ""), ("raw_frame", False)]}
+            ("resend_s", 0.5), ("interface", ""), ("raw_frame", False), ("observe", "sim")]}
         self.p = p
         self.slots = []
         if p["control"] == "external":
