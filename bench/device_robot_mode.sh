@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# Issue 36's GPU table: sim and robot mode side by side at the task budgets, each trained
+# interface then rolled out 100 episodes in native MuJoCo (limen eval --transfer 100).
+# From .mjdev/ on the device (bench/make_device_bundle.sh; carry ".mjdev"):
+#   cd .mjdev && . bench/device_setup.sh && timeout 560 bash bench/device_robot_mode.sh $OUT 3
+# Jobs whose JSON is already in results/robot-mode/gpu/ (an earlier call's, copied back
+# into the tree before this one) or in OUT are skipped; J jobs run at once (default 3).
+set -uo pipefail
+out=$1 jobs=${2:-3}
+have=results/robot-mode/gpu
+I=results/robot-mode/interfaces
+nvidia-smi --query-gpu=name --format=csv,noheader > "$out/device.txt" 2>&1
+run() {  # name task observe interface
+  local name=$1 task=$2 observe=$3 iface=$4
+  [ -s "$have/$name.json" ] || [ -s "$out/$name.json" ] && return 0
+  { time python3 -m limen.cli eval --task "$task" --observe "$observe" --interface "$iface" \
+      --transfer 100 --no-sandbox --json > "$out/$name.json.part"; } 2> "$out/$name.log" \
+    && mv "$out/$name.json.part" "$out/$name.json"
+}
+list=(
+  "go1_c0005_sim go1-push sim $I/go1_c0005_sim.py"
+  "go1_c0005_robot go1-push robot $I/go1_c0005_robot.py"
+  "go1_default_robot go1-push robot $I/go1_default_robot.py"
+  "panda_default_sim panda-track sim $I/panda_default_sim.py"
+  "panda_default_robot panda-track robot $I/panda_default_robot.py"
+  "go1_default_sim go1-push sim $I/go1_default_sim.py"
+)
+for job in "${list[@]}"; do
+  while [ "$(jobs -rp | wc -l)" -ge "$jobs" ]; do sleep 2; done
+  run $job &
+done
+wait
+ls -la "$out"
