@@ -129,6 +129,30 @@ def raw_messages(task):
     return out
 
 
+def robot_messages(task):
+    """(topic, class, CDR bytes, stamp patch) per message of a robot-mode frame: the task's
+    sensors at its reset state as its robot's driver publishes them (robot mode)."""
+    import importlib
+
+    import jax
+
+    from limen.robot.robot_bags import robot_topic, sensor_messages
+    from limen.robot.sensor_msgs import full_type
+
+    messages = sensor_messages(task)
+    readings = {n: np.asarray(v) for n, v in
+                task.sense(task.reset(jax.random.key(0))).sensors.items()}
+    out = []
+    for name, ros_type, data in messages.encode(readings, 0):
+        pkg, _, cls = full_type(ros_type).split("/")
+
+        def patch(b, ns):  # header.stamp: int32 sec, uint32 nanosec after the CDR header
+            b[4:12] = np.array([ns // 10**9, ns % 10**9], "<u4").tobytes()
+        out.append((robot_topic(task.name, name),
+                    getattr(importlib.import_module(f"{pkg}.msg"), cls), bytearray(data), patch))
+    return out
+
+
 def phi_figures(task, base, nodes, frames, seconds, rates, policy=None, packed=False,
                 rt_priority=0):
     """Start phi on the task's default interface; offer frames one at a time (latency
@@ -152,7 +176,9 @@ def phi_figures(task, base, nodes, frames, seconds, rates, policy=None, packed=F
     out = "obs" if policy is None else "phi_action"
     node.create_subscription(Float32MultiArray, topic(task.name, out), on_obs, qos)
     node.create_subscription(String, "/limen/status/phi", lambda m: status.append(m.data), 10)
-    msgs = frame_message(task) if packed else raw_messages(task)
+    robot = task.observe == "robot"
+    msgs = (robot_messages(task) if robot else frame_message(task) if packed
+            else raw_messages(task))
     pubs = [node.create_publisher(cls, tp, qos) for tp, cls, _, _ in msgs]
     ex = EventsExecutor()  # spun here, one thread: publishing from a second deadlocks it
     ex.add_node(node)
@@ -187,6 +213,8 @@ def phi_figures(task, base, nodes, frames, seconds, rates, policy=None, packed=F
             extra["input"] = "frame"
         if rt_priority:
             extra["rt_priority"] = rt_priority
+        if robot:
+            extra["observe"] = "robot"
         phi = nodes.start(f"phi_{label}", "phi", task=task.name, interface=str(iface), **extra)
         nodes.wait_log(f"phi_{label}", "raw fields", 300)
         deadline = time.monotonic() + 60  # discovery
@@ -242,6 +270,8 @@ def main():
                     "phi's callbacks on SCHED_FIFO at this priority (needs CAP_SYS_NICE)")
     ap.add_argument("--frame", action="store_true", help="also Go1 as one raw_frame message "
                     "a step (limen.robot.raw_frame, phi -p input:=frame)")
+    ap.add_argument("--robot", action="store_true", help="also Go1 in robot mode: its "
+                    "driver's 3 standard messages a step (phi -p observe:=robot)")
     args = ap.parse_args()
 
     import rclpy
@@ -261,7 +291,7 @@ def main():
     nodes = Nodes(env, domain, base)
     rclpy.init(domain_id=domain)
     try:
-        for name in args.tasks.split(","):
+        for name in filter(None, args.tasks.split(",")):
             results[f"phi_{name}"] = phi_figures(
                 load_task(name), base, nodes, args.frames, args.seconds,
                 [float(r) for r in args.rates.split(",")])
@@ -274,6 +304,10 @@ def main():
                     load_task("go1-push"), base, nodes, args.frames, args.seconds,
                     [float(r) for r in args.rates.split(",")], packed=True,
                     rt_priority=args.rt_priority)
+        if args.robot:
+            results["phi_go1-push_robot"] = phi_figures(
+                load_task("go1-push", "robot"), base, nodes, args.frames, args.seconds,
+                [float(r) for r in args.rates.split(",")])
         if args.policy:
             results["go1_action"] = phi_figures(
                 load_task("go1-push"), base, nodes, args.frames, args.seconds,

@@ -2,11 +2,14 @@
 # Issue 36's GPU table: sim and robot mode side by side at the task budgets, each trained
 # interface then rolled out 100 episodes in native MuJoCo (limen eval --transfer 100).
 # From .mjdev/ on the device (bench/make_device_bundle.sh; carry ".mjdev"):
-#   cd .mjdev && . bench/device_setup.sh && timeout 560 bash bench/device_robot_mode.sh $OUT 3
-# Jobs whose JSON is already in results/robot-mode/gpu/ (an earlier call's, copied back
-# into the tree before this one) or in OUT are skipped; J jobs run at once (default 3).
+#   cd .mjdev && . bench/device_setup.sh && mkdir -p /tmp/r && \
+#     timeout 530 bash bench/device_robot_mode.sh /tmp/r 3; tar czf $OUT/r.tgz -C /tmp r
+# (one archive: a call brings back at most 8 files). Jobs whose JSON is already in
+# results/robot-mode/gpu/ (an earlier call's, unpacked into .mjdev/ before this one) or in
+# OUT are skipped; J jobs run at once (default 3), so JAX must not preallocate the GPU.
 set -uo pipefail
 out=$1 jobs=${2:-3}
+export XLA_PYTHON_CLIENT_PREALLOCATE=false
 have=results/robot-mode/gpu
 I=results/robot-mode/interfaces
 nvidia-smi --query-gpu=name --format=csv,noheader > "$out/device.txt" 2>&1

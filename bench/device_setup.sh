@@ -17,9 +17,11 @@ for w in .whl/*.whl; do
   esac
   python3 -c "import $mod" 2>/dev/null || need+=("$w")
 done
-if [ -d .mjdev/whl ]; then
-  need+=(.mjdev/whl/*.whl)
-  mkdir -p /tmp/mj && tar xJf .mjdev/assets.tar.xz -C /tmp/mj
+bundle=.mjdev
+[ -d "$bundle/whl" ] || { [ -d whl ] && [ -f assets.tar.xz ] && bundle=.; }  # sourced inside .mjdev/
+if [ -d "$bundle/whl" ]; then
+  need+=("$bundle"/whl/*.whl)
+  mkdir -p /tmp/mj && tar xJf "$bundle/assets.tar.xz" -C /tmp/mj
   export LIMEN_MENAGERIE=/tmp/mj/assets/menagerie LIMEN_PLAYGROUND=/tmp/mj/assets/playground
 fi
 if [ ${#need[@]} -gt 0 ]; then

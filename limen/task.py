@@ -133,6 +133,9 @@ class Task:
     # ``sense(state)`` what φ then receives, and the critic's extra input (the sim default φ).
     observe: str = "sim"
     sense: Callable | None = None
+    # ``dynamics(key) -> {mjx.Model field: value}``: an episode's randomised dynamics, which
+    # robot mode draws at reset (MuJoCo tasks: limen.authoring.mujoco_hooks.Hooks.dynamics).
+    dynamics: Callable | None = None
     privileged_observation: str | None = None
 
     @property

@@ -285,6 +285,22 @@ class Go1(mj.Hooks):
         home = model.keyframe("home").qpos.copy()
         self.default_pose, self.origin, self.standing = home[7:], home[:2], float(home[2])
         self.torso, self.imu = model.body("trunk").id, model.site("imu").id
+        self.floor = model.geom("floor").id
+
+    def dynamics(self, key, m):
+        # Robot mode's randomisation, as MuJoCo Playground's Go1 (its
+        # _src/locomotion/go1/randomize.py, lines 27-65): floor friction U(0.4, 1.0), link
+        # masses x U(0.9, 1.1), the trunk + U(-1, 1) kg; and (our choice) motor strength,
+        # the PD gains x U(0.9, 1.1).
+        k_f, k_m, k_t, k_kp = jax.random.split(key, 4)
+        friction = m.geom_friction.at[self.floor, 0].set(jax.random.uniform(k_f, (), minval=0.4,
+                                                                            maxval=1.0))
+        mass = m.body_mass * jax.random.uniform(k_m, m.body_mass.shape, minval=0.9, maxval=1.1)
+        mass = mass.at[self.torso].add(jax.random.uniform(k_t, (), minval=-1.0, maxval=1.0))
+        kp = jax.random.uniform(k_kp, (), minval=0.9, maxval=1.1)
+        return {"geom_friction": friction, "body_mass": mass,
+                "actuator_gainprm": m.actuator_gainprm.at[:, 0].multiply(kp),
+                "actuator_biasprm": m.actuator_biasprm.at[:, 1].multiply(kp)}
 
     def randomise(self, key, d):
         k_dir, k_mag = jax.random.split(key)

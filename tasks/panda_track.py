@@ -253,6 +253,16 @@ class Panda(mj.Hooks):
         self.mocap = int(model.body("mocap_target").mocapid[0])
         self.lo, self.hi = model.actuator_ctrlrange.T.copy()
 
+    def dynamics(self, key, m):
+        # Robot mode's randomisation (our choice; Playground's Panda tasks have none):
+        # link masses x U(0.9, 1.1), the position servos' gains x U(0.9, 1.1).
+        k_m, k_g = jax.random.split(key)
+        mass = m.body_mass * jax.random.uniform(k_m, m.body_mass.shape, minval=0.9, maxval=1.1)
+        gain = jax.random.uniform(k_g, (m.nu,), minval=0.9, maxval=1.1)
+        return {"body_mass": mass,
+                "actuator_gainprm": m.actuator_gainprm.at[:, 0].multiply(gain),
+                "actuator_biasprm": m.actuator_biasprm.at[:, 1].multiply(gain)}
+
     def randomise(self, key, d):
         bounds = (FREQ_XY, FREQ_XY, FREQ_Z, PHASE, PHASE)
         params = {name: jax.random.uniform(k, (), minval=a, maxval=b)

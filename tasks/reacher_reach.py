@@ -218,6 +218,13 @@ class Reacher(mj.Hooks):
         finger = model.geom("finger").id
         assert abs(model.geom_size[finger, 0] - FINGER_SIZE) < 1e-9, "reacher.xml changed"
 
+    def dynamics(self, key, m):
+        # Robot mode's randomisation (our choice): link masses and motor strength x U(0.9, 1.1)
+        k_m, k_g = jax.random.split(key)
+        mass = m.body_mass * jax.random.uniform(k_m, m.body_mass.shape, minval=0.9, maxval=1.1)
+        gain = jax.random.uniform(k_g, (m.nu,), minval=0.9, maxval=1.1)
+        return {"body_mass": mass, "actuator_gainprm": m.actuator_gainprm.at[:, 0].multiply(gain)}
+
     def randomise(self, key, d):
         k0, k1, k2, k3 = jax.random.split(key, 4)
         qpos = d.qpos.at[self.shoulder].set(

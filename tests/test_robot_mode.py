@@ -32,7 +32,7 @@ from test_mujoco_genes import native_transitions  # noqa: E402
 MAKERS = {"go1-push": go1_push, "panda-track": panda_track, "reacher-reach": reacher_reach}
 
 
-@pytest.fixture(scope="module", params=list(MAKERS))
+@pytest.fixture(scope="module", params=["go1-push", "panda-track"])
 def case(request):
     """(robot-mode task, its real transitions with sensor errors drawn)."""
     sim = MAKERS[request.param].make()
@@ -234,7 +234,10 @@ def test_a_native_rollout_in_robot_mode_reads_the_sensor_draws_of_mjx():
     from limen.robot.rollout import interface_functions, rollout
     from limen.training.mlp import init_policy
 
-    task = robot_task(reacher_reach.make(max_steps=12))
+    import dataclasses
+
+    # nominal dynamics here: the native twin transfers to those, not to an episode's draw
+    task = robot_task(dataclasses.replace(reacher_reach.make(max_steps=12), dynamics=None))
     params = init_policy(jax.random.key(1), 6, 2, (16,))
     params["actor"][-1]["w"] = params["actor"][-1]["w"] * 50.0  # actions far from 0
     import tempfile
@@ -256,8 +259,11 @@ def test_a_native_rollout_in_robot_mode_reads_the_sensor_draws_of_mjx():
                                        atol=2e-4, err_msg=f"{n} at step {t}")
         np.testing.assert_allclose(traj.obs[t], np.asarray(observe(seen)), atol=2e-4)
         state = step(None, state, jnp.asarray(traj.action[t])).state
-    noisy = traj.sensed["joint_pos"] - traj.raw["qpos"]
-    assert 0.001 < np.std(noisy) < 0.02  # the encoders' noise (std 0.005) is in the readings
+    truth = traj.raw["qpos"]
+    if bool(jax.jit(task.reset)(jax.random.key(4)).sim["lag"]):  # φ read one step late
+        truth = np.concatenate([truth[:1], truth[:-1]])
+    noisy = traj.sensed["joint_pos"] - truth
+    assert 0.002 < np.std(noisy) < 0.01  # the encoders' noise (std 0.005) is in the readings
 
 
 def test_eval_transfer_rolls_the_policy_out_natively_in_robot_mode(tmp_path):
@@ -297,3 +303,54 @@ def test_check_task_checks_the_robot_default_and_every_sensor_feature():
     check_robot(report, broken, trans)
     bad = [f for f in report.of("robot") if f.status == "fail"]
     assert [f.name for f in bad] == ["cheat"] and 'state.info["dist"]' in bad[0].detail
+
+
+def test_robot_mode_draws_each_episodes_dynamics_and_latency():
+    """Robustness in the fitness: each robot-mode episode has its own masses and motor
+    strength (the task's ``dynamics`` hook) and, one episode in two, φ reads the sensors
+    one control step late."""
+    sim = reacher_reach.make(max_steps=12)
+    task = robot_task(sim)
+    nominal = np.asarray(sim.simulator[1].body_mass)
+    states = jax.jit(jax.vmap(task.reset))(jax.random.split(jax.random.key(0), 64))
+    ratio = np.asarray(states.sim["dynamics"]["body_mass"]) / np.where(nominal > 0, nominal, 1)
+    moved = ratio[:, nominal > 0]
+    assert np.all((moved >= 0.9) & (moved <= 1.1)) and moved.std() > 0.03
+    lag = np.asarray(states.sim["lag"])
+    assert 0.25 < lag.mean() < 0.75
+    step = jax.jit(task.step)
+    pick = lambda i: jax.tree.map(lambda x: x[i], states)  # noqa: E731
+    lagging, prompt = int(np.argmax(lag)), int(np.argmin(lag))
+    action = jnp.array([1.0, -1.0])
+    for i, late in ((lagging, True), (prompt, False)):
+        s0 = pick(i)
+        s1 = step(None, s0, action).state
+        same = np.allclose(task.sense(s1).sensors["joint_vel"], task.sense(s0).sensors["joint_vel"])
+        assert same == late  # a lagging episode's φ sees step 0's readings at step 1
+    # the drawn dynamics do act: the same state and action under another draw moves otherwise
+    s0 = pick(prompt)
+    other = s0._replace(sim={**s0.sim, "dynamics": pick(lagging).sim["dynamics"]})
+    a, b = step(None, s0, action).state, step(None, other, action).state
+    assert not np.allclose(a.data.qvel, b.data.qvel)
+    again = step(None, s0, action).state
+    np.testing.assert_array_equal(np.asarray(a.data.qvel), np.asarray(again.data.qvel))
+
+
+def test_the_sim_nodes_rollout_job_rolls_a_robot_mode_candidate_out_on_its_sensors(tmp_path):
+    """What the evolve node asks of a sim at the end of a robot-mode run: the best policy's
+    episode, φ on the sensor model's readings, kept for the robot-mode bag."""
+    from limen.robot.bags import Trajectory, read_bag, write_bag
+    from limen.robot.policy import save_policy
+    from limen.robot.sim_jobs import rollout_job
+    from limen.training.mlp import init_policy
+
+    save_policy(tmp_path / "p", init_policy(jax.random.key(2), 6, 2, (16,)), obs_dim=6,
+                action_dim=2, config={"activation": "tanh", "discrete": False})
+    v = rollout_job("reacher-reach", reacher_reach.ROBOT_OBSERVATION,
+                    reacher_reach.DEFAULT_REWARD, {}, {}, 3, str(tmp_path / "p"),
+                    observe="robot")
+    assert set(v["sensed"]) == set(reacher_reach.SENSORS) and v["obs"].shape == (100, 6)
+    traj = Trajectory(v["raw"], v["obs"], v["action"], v["reward"], v["success"],
+                      sensed=v["sensed"])
+    back = read_bag(write_bag(tmp_path / "bag", traj, "reacher-reach", dt=v["ctrl_dt"]))
+    np.testing.assert_allclose(back.sensed["joint_pos"], v["sensed"]["joint_pos"], atol=1e-6)

@@ -117,6 +117,7 @@ def mujoco_task(hooks: Hooks, *, name: str, description: str, state_doc: str,
         raw_from_state=lambda state: flatten_raw(state, nested),
         score_raw=score, success_from_raw=lambda raw: score(raw)["success"],
         native=lambda: NativeTwin(hooks, n, max_steps, info_names, nested),
+        dynamics=lambda key: hooks.dynamics(key, mjx_model),
         **task_fields)
 
 

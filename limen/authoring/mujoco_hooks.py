@@ -39,6 +39,12 @@ class Hooks:
         self.model = model
         self.sensor_slices = sensor_slices(model, self.sensors)
 
+    def dynamics(self, key, model) -> dict:
+        """Robot mode's dynamics randomisation: mjx.Model fields -> this episode's values
+        (JAX), drawn at reset from ``model`` (the nominal mjx.Model). None of it in sim
+        mode, nor in the native twin (which transfers to nominal dynamics)."""
+        return {}
+
     def randomise(self, key, d) -> tuple:
         """An episode's randomness, drawn at reset with JAX from the start's mjx.Data:
         (that data, edited where the start is random; sim entries such as a push plan;

@@ -66,7 +66,9 @@ def reset_and_step(hooks: Hooks, *, n_substeps: int, max_steps: int, raw_fields:
         count = state.info["step_count"] + 1
         edits, now = hooks.forces(count, prev, jnp)
         d = edit(d, edits).replace(ctrl=hooks.control(action, prev, jnp))
-        d = jax.lax.fori_loop(0, n_substeps, lambda _, x: mjx.step(mjx_model, x), d)
+        # robot mode's episode dynamics (limen/robot/mode.py): model fields drawn at reset
+        m = mjx_model.replace(**state.sim["dynamics"]) if "dynamics" in state.sim else mjx_model
+        d = jax.lax.fori_loop(0, n_substeps, lambda _, x: mjx.step(m, x), d)
         edits, later = hooks.targets(count, prev, jnp)
         d = edit(d, edits)
         now = {**now, **later, "step_count": count}

@@ -71,7 +71,8 @@ def summary(runs: list[dict]) -> str:
         default = trained_default(recs)
         best = run["archive"].stats()["best"]
         seconds = sum(r.get("seconds") or 0 for r in recs)
-        rows.append([_e(run["name"]), _e(s.get("task")), _e(s.get("mutator")),
+        task = s.get("task") + (" (robot mode)" if s.get("observe") == "robot" else "")
+        rows.append([_e(run["name"]), _e(task), _e(s.get("mutator")),
                      _e(s.get("evolve", "joint") + (" iid" if s.get("iid") else "")),
                      len(recs), sum(1 for r in recs if not r.get("ok")),
                      f"{default['fitness']:.3f}" if default else "-",
@@ -128,7 +129,9 @@ def run_section(run: dict) -> str:
     stats = run["archive"].stats()
     return "\n".join([
         f"<h2>Run {_e(run['name'])}</h2>",
-        f"<p>Task {_e(s.get('task'))}, mutator {_e(s.get('mutator'))}, seed {_e(s.get('seed'))}, "
+        f"<p>Task {_e(s.get('task'))}, observe mode {_e(s.get('observe', 'sim'))} (what φ "
+        f"reads: {'the robot sensors only' if s.get('observe') == 'robot' else 'the simulator state'}), "
+        f"mutator {_e(s.get('mutator'))}, seed {_e(s.get('seed'))}, "
         f"budget overrides {_e(json.dumps(s.get('budget') or {}))}; archive "
         f"{stats['elites']}/{stats['cells']} cells, QD score {stats['qd_score']:.3f}.</p>",
         "<h3>Every candidate</h3>", _img(figures.fitness_by_iteration(recs),

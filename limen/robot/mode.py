@@ -20,6 +20,8 @@ from limen.authoring.sensors import (SENSOR_STATE_KEY, advance_errors, check_sen
 
 OBSERVE_MODES = ("sim", "robot")
 SENSOR_KEY_SALT = 0x5E45  # the sensor errors' key: fold_in(the episode's key, this)
+ROBUST_KEY_SALT = 0xD1A5  # the episode's dynamics and latency
+LATENCY_P = 0.5  # episodes whose φ reads the readings of one control step before
 
 
 class NotSensed(AttributeError):
@@ -188,20 +190,36 @@ def robot_task(task):
     sensors, dt = task.sensors, float(task.constants["CTRL_DT"])
     base_reset, base_step = task.reset, task.step
 
+    dynamics = task.dynamics or (lambda key: {})
+
+    def now(state):  # what the sensors read in ``state``
+        return readings(sensors, state, state.sim[SENSOR_STATE_KEY], state.info["step_count"])
+
     def reset(key):
         state = base_reset(key)
         errors = initial_errors(sensors, jax.random.fold_in(key, SENSOR_KEY_SALT))
-        return state._replace(sim={**state.sim, SENSOR_STATE_KEY: errors})
+        k_dyn, k_lag = jax.random.split(jax.random.fold_in(key, ROBUST_KEY_SALT))
+        sim = {**state.sim, SENSOR_STATE_KEY: errors,
+               "lag": jax.random.bernoulli(k_lag, LATENCY_P)}
+        drawn = dynamics(k_dyn)
+        if drawn:
+            sim["dynamics"] = drawn
+        state = state._replace(sim=sim)
+        return state._replace(sim={**sim, "held": now(state)})
 
     def step(key, state, action):
+        held = now(state)  # a lagging episode's φ reads these one step late
         out = base_step(key, state, action)
         s = out.state
         errors = advance_errors(sensors, s.sim[SENSOR_STATE_KEY], s.info["step_count"], dt)
-        return out._replace(state=s._replace(sim={**s.sim, SENSOR_STATE_KEY: errors}))
+        return out._replace(state=s._replace(
+            sim={**s.sim, SENSOR_STATE_KEY: errors, "held": held}))
 
     def sense(state):
-        return Sensed(readings(sensors, state, state.sim[SENSOR_STATE_KEY],
-                               state.info["step_count"]))
+        lag = state.sim["lag"]
+        fresh = now(state)
+        return Sensed({n: jax.numpy.where(lag, state.sim["held"][n], v)
+                       for n, v in fresh.items()})
 
     return dataclasses.replace(
         task, observe="robot", reset=reset, step=step, sense=sense,
@@ -216,9 +234,14 @@ def add_sensor_errors(task, states, key):
     records, batched along axis 0): each gets an episode's bias drawn, and no drift yet."""
     import jax
 
+    import jax.numpy as jnp
+
     n = jax.tree.leaves(states.info)[0].shape[0]
     errors = jax.vmap(lambda k: initial_errors(task.sensors, k))(jax.random.split(key, n))
-    return states._replace(sim={**(states.sim or {}), SENSOR_STATE_KEY: errors})
+    held = jax.vmap(lambda s, e: readings(task.sensors, s, e, s.info["step_count"]))(
+        states, errors)
+    return states._replace(sim={**(states.sim or {}), SENSOR_STATE_KEY: errors,
+                                "lag": jnp.zeros(n, bool), "held": held})
 
 
 _ROBOT_TASKS: dict = {}  # id(task) -> (task, its robot mode): one set of functions to jit

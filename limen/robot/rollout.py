@@ -138,7 +138,9 @@ class Sensing:
         self.task = task
         self.errors = ErrorStream(task.sensors, start_state.sim[SENSOR_STATE_KEY],
                                   float(task.constants["CTRL_DT"]))
+        self.lag = bool(start_state.sim.get("lag", False))  # φ reads one step late
         self.records: list[dict] = []
+        self.fresh = None
 
     def read(self, state):
         """What φ receives in ``state`` (the next step's, in order from the reset)."""
@@ -149,8 +151,10 @@ class Sensing:
         truth = true_readings(self.task.sensors, state, np)
         values = {n: (np.asarray(v, np.float64) + err[n]).astype(np.float32)
                   for n, v in truth.items()}
-        self.records.append(values)
-        return Sensed(values)
+        seen = self.fresh if self.lag and self.fresh is not None else values
+        self.fresh = values
+        self.records.append(seen)
+        return Sensed(seen)
 
     def stacked(self) -> dict:
         return {n: np.stack([r[n] for r in self.records]) for n in self.records[0]}

@@ -42,22 +42,19 @@ def rollout_job(task: str, observation: str, reward: str, budget: dict, ppo: dic
     from limen.training import cpu_linalg
 
     cpu_linalg.install()  # the worker's JAX work starts here (limen/training/cpu_linalg.py)
-    if observe != "sim":
-        # NOT BUILT YET (issue 36): the native rollout under the sensor model
-        raise NotImplementedError("a rollout of a robot-mode candidate (native MuJoCo under "
-                                  "the task's sensor model) is not built yet")
     say = progress or (lambda **kw: None)
     if not (Path(policy_dir) / "policy.json").is_file():
         say(stage="train")
         result = evaluate_job(task, observation, reward, {**budget, "seeds": 1}, ppo, seed,
-                              policy_dir=policy_dir)
+                              policy_dir=policy_dir, observe=observe)
         if not result.get("policy"):
             why = result.get("error") or "; ".join(result.get("notes", []))
             raise RuntimeError(f"training for the rollout failed at {result.get('stage')}: {why}")
     say(stage="rollout")
-    t = load_task(task)
+    t = load_task(task, observe)  # robot mode: φ on the sensor model's readings
     traj = rollout(t, Interface(observation, reward), load_policy(policy_dir), seed=seed)
     return {"raw": {k: np.asarray(v) for k, v in traj.raw.items()}, "obs": traj.obs,
+            "sensed": traj.sensed,
             "action": traj.action, "reward": traj.reward, "success": traj.success,
             "metric": {k: (v.item() if hasattr(v, "item") else v) for k, v in traj.metric.items()},
             "ctrl_dt": t.constants.get("CTRL_DT")}
@@ -86,7 +83,7 @@ def rollout(payload: dict, worker: Worker, out_dir: str | None = None, on_step=N
     bag = root / "bags" / f"{cid}-{n}"
     traj = Trajectory(v["raw"], v["obs"], v["action"], v["reward"], v["success"],
                       {"candidate": cid, "fitness": payload.get("fitness", ""),
-                       "interface": f"code/{cid}.py"})
+                       "interface": f"code/{cid}.py"}, sensed=v.get("sensed"))
     dt = v.get("ctrl_dt") or payload.get("dt", 0.05)  # the worker loaded the task
     write_bag(bag, traj, payload["task"], dt=dt, start_ns=time.time_ns())
     if on_step is not None:

@@ -137,6 +137,10 @@ class Sim(Node):
         from limen.robot.bags import Encoder
 
         enc = Encoder(task, traj.raw.keys())
+        if traj.sensed is not None:  # robot mode: the robot's messages, the privileged apart
+            from limen.robot.robot_bags import RobotEncoder
+            from limen.task import load_task
+            enc = RobotEncoder(load_task(task, "robot"), list(traj.raw), time.time_ns())
         for i in range(traj.steps):
             for topic, msgtype, data in enc.step(traj, i, time.time_ns(), stamped=True):
                 with self.stream_lock:
