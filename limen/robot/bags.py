@@ -122,14 +122,17 @@ class Encoder:
         for name in self.raw_names:
             out.append((self.topics[name], *self.array(name, traj.raw[name][i],
                                                        stamp_ns if stamped else None)))
+        return out + self.outputs(traj, i)
+
+    def outputs(self, traj: Trajectory, i: int) -> list[tuple[str, str, bytes]]:
+        """Step ``i``'s obs, action and reward (none past the last action)."""
         if i >= traj.steps:
-            return out
+            return []
         f32a = "std_msgs/msg/Float32MultiArray"
-        out.append((self.obs, f32a, cdr.multiarray("obs", traj.obs[i], np.float32)))
         act = np.asarray(traj.action[i]).reshape(-1)
-        out.append((self.action, f32a, cdr.multiarray("action", act, np.float32)))
-        out.append((self.reward, "std_msgs/msg/Float32", cdr.float32(float(traj.reward[i]))))
-        return out
+        return [(self.obs, f32a, cdr.multiarray("obs", traj.obs[i], np.float32)),
+                (self.action, f32a, cdr.multiarray("action", act, np.float32)),
+                (self.reward, "std_msgs/msg/Float32", cdr.float32(float(traj.reward[i])))]
 
 
 def encode_obs(obs) -> bytes:

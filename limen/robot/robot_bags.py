@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from limen.robot import cdr
 from limen.robot.bags import Encoder, topic
 
 
@@ -63,14 +62,7 @@ class RobotEncoder(Encoder):
         out = self.sensors({n: v[i] for n, v in traj.sensed.items()}, stamp_ns)
         for name, tp in self.privileged.items():
             out.append((tp, *self.array(name, traj.raw[name][i], stamp_ns if stamped else None)))
-        if i >= traj.steps:
-            return out
-        f32a = "std_msgs/msg/Float32MultiArray"
-        out.append((self.obs, f32a, cdr.multiarray("obs", traj.obs[i], np.float32)))
-        act = np.asarray(traj.action[i]).reshape(-1)
-        out.append((self.action, f32a, cdr.multiarray("action", act, np.float32)))
-        out.append((self.reward, "std_msgs/msg/Float32", cdr.float32(float(traj.reward[i]))))
-        return out
+        return out + self.outputs(traj, i)
 
 
 def last_actions(actions, steps: int, shape) -> np.ndarray:
