@@ -138,9 +138,9 @@ def test_paper_preset_trains_a_gridworld_through_the_cli(tmp_path, easy, monkeyp
     seen = {}
     real = limen.training.evaluate.make_trainer
 
-    def spy(task, observe, reward, obs_dim, budget, cfg):
+    def spy(task, observe, reward, obs_dim, budget, cfg, *extra):
         seen.update(cfg=cfg, budget=budget)
-        return real(task, observe, reward, obs_dim, budget, cfg)
+        return real(task, observe, reward, obs_dim, budget, cfg, *extra)
     monkeypatch.setattr(limen.training.evaluate, "make_trainer", spy)
     f = tmp_path / "default.py"
     f.write_text(combine(Interface(easy.default_observation, easy.default_reward), "default"))

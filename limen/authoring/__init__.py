@@ -2,6 +2,7 @@
 
     mujoco.py              ``mujoco_task``: a MuJoCo task from a model, its control step and
                            a few ``Hooks`` (plus ``lazy_task``, ``brax_training``)
+    sensors.py             ``Sensor``: a robot's sensors and their error model (robot mode)
     mujoco_hooks.py        ``Hooks``: a task's own part of a step, written once for both
                            simulators (``xp`` = numpy or jax.numpy)
     mujoco_mjx.py          the MJX reset and step built from the hooks

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from limen.robot.bags import Encoder, topic
+from limen.robot.encoder import Encoder, topic
 
 
 def robot_topic(task: str, message: str) -> str:
