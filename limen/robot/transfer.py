@@ -21,13 +21,28 @@ def transfer(task, interface, policy, episodes: int, first_seed: int = 0) -> dic
         raise ValueError("--transfer needs at least 1 episode")
     t0 = time.perf_counter()
     wins, steps = [], []
-    for seed in range(first_seed, first_seed + episodes):
-        traj = rollout(task, interface, policy, seed=seed)
-        wins.append(bool(traj.success))
-        steps.append(traj.steps)
+    with _on_the_cpu():
+        for seed in range(first_seed, first_seed + episodes):
+            traj = rollout(task, interface, policy, seed=seed)
+            wins.append(bool(traj.success))
+            steps.append(traj.steps)
     return {"episodes": episodes, "success": float(np.mean(wins)),
             "mean_steps": float(np.mean(steps)), "observe": task.observe,
             "first_seed": first_seed, "seconds": time.perf_counter() - t0}
+
+
+def _on_the_cpu():
+    """JAX on the CPU for the rollouts: a step's φ, R and sensor errors are tiny calls, and
+    on a GPU each is a launch (on an H200, 100 Go1 episodes did not finish in 5 minutes on
+    the GPU and took 45-148 s on the CPU)."""
+    import contextlib
+
+    import jax
+
+    try:
+        return jax.default_device(jax.devices("cpu")[0])
+    except RuntimeError:  # no CPU backend in this process (JAX_PLATFORMS names none)
+        return contextlib.nullcontext()
 
 
 def transfer_job(task: str, observation: str, reward: str, policy_dir: str, episodes: int,
