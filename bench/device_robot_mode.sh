@@ -21,7 +21,7 @@ run() {  # name task observe interface
     && mv "$out/$name.json.part" "$out/$name.json"
 }
 list=(
-  "go1_c0005_sim go1-push sim $I/go1_c0005_sim.py"
+  "go1_c0005_sim go1-push sim results/runs/go1-push/code/c0005.py"
   "go1_c0005_robot go1-push robot $I/go1_c0005_robot.py"
   "go1_default_robot go1-push robot $I/go1_default_robot.py"
   "panda_default_sim panda-track sim $I/panda_default_sim.py"
