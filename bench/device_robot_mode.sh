@@ -4,11 +4,16 @@
 # From .mjdev/ on the device (bench/make_device_bundle.sh; carry ".mjdev"):
 #   cd .mjdev && . bench/device_setup.sh && mkdir -p /tmp/r && \
 #     timeout 530 bash bench/device_robot_mode.sh /tmp/r 3; tar czf $OUT/r.tgz -C /tmp r
+# Job names after the two arguments run only those jobs (in the list's order), e.g.
+#   bash bench/device_robot_mode.sh /tmp/r 3 panda_default_sim panda_default_robot
+# with none, all six.
 # (one archive: a call brings back at most 8 files). Jobs whose JSON is already in
 # results/robot-mode/gpu/ (an earlier call's, unpacked into .mjdev/ before this one) or in
 # OUT are skipped; J jobs run at once (default 3), so JAX must not preallocate the GPU.
 set -uo pipefail
 out=$1 jobs=${2:-3}
+shift $(( $# < 2 ? $# : 2 ))
+only=("$@")
 export XLA_PYTHON_CLIENT_PREALLOCATE=false
 have=results/robot-mode/gpu
 I=results/robot-mode/interfaces
@@ -28,7 +33,16 @@ list=(
   "panda_default_robot panda-track robot $I/panda_default_robot.py"
   "go1_default_sim go1-push sim $I/go1_default_sim.py"
 )
+for want in ${only[@]+"${only[@]}"}; do
+  case " $(printf '%s ' "${list[@]%% *}") " in
+    *" $want "*) ;;
+    *) echo "unknown job: $want (jobs: $(printf '%s ' "${list[@]%% *}"))" >&2; exit 2 ;;
+  esac
+done
 for job in "${list[@]}"; do
+  if [ ${#only[@]} -gt 0 ]; then
+    case " ${only[*]} " in *" ${job%% *} "*) ;; *) continue ;; esac
+  fi
   while [ "$(jobs -rp | wc -l)" -ge "$jobs" ]; do sleep 2; done
   run $job &
 done
