@@ -8,6 +8,8 @@ scored, the score goes into the archive, and the archive feeds the mutator.
     training/      the inner loop: PPO trainers, one candidate's evaluation, hacking check
     evolution/     the outer loop: Evolution's ask/tell, archive, run directory, drivers
     mutators/      proposals: the offline gene libraries, LLM clients, prompts, replay
+    genomes/       offline genomes as data: the library trainer compiled once per task, and
+                   the worker's batch of genomes (``limen evolve --batch G``)
     robot/         robot-side I/O: policies and rollouts, φ on raw state, ROS messages, bags
     report/        what people read: the progress display, figures, the HTML report
     authoring/     for task writers: the MuJoCo and gridworld task builders, check-task

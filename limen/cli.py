@@ -165,6 +165,8 @@ def _evolve_settings(args, store):
             settings.workers = args.workers
         if args.workers_per_device is not None:
             settings.workers_per_device = args.workers_per_device
+        if args.batch is not None:
+            settings.batch = args.batch
         if args.ppo and settings.ppo.get("preset") != args.ppo:
             raise ValueError(f"--ppo {args.ppo}: a resumed run keeps the trainer it started "
                              "with")
@@ -187,7 +189,8 @@ def _evolve_settings(args, store):
                     prices=args.prices, replay=args.replay, workers=args.workers or 1,
                     devices=[d for d in (args.devices or "").split(",") if d],
                     workers_per_device=args.workers_per_device,
-                    fitness=args.fitness, observe=args.observe or "sim")
+                    fitness=args.fitness, observe=args.observe or "sim",
+                    batch=args.batch or 0)
 
 
 def _add_observe_flag(p: argparse.ArgumentParser):
@@ -533,6 +536,10 @@ def main(argv=None) -> int:
     e.add_argument("--workers-per-device", type=int, default=None, metavar="K",
                    help="with --devices: K workers share each GPU, so some compile while "
                         "others train (default: the task's, 8 for gridworlds, 2 for MuJoCo)")
+    e.add_argument("--batch", type=int, default=None, metavar="G",
+                   help="train the offline mutator's genomes G at a time in one graph, as data "
+                        "for a trainer compiled once per task (no compile per candidate); "
+                        "other candidates (the default, an LLM's) beside it as usual")
     e.add_argument("--evolve", default="joint", choices=("joint", "reward", "obs"),
                    help="which program evolves; the other stays the task's default")
     e.add_argument("--iid", type=int, default=None, metavar="N",

@@ -6,6 +6,8 @@
     archive.py      the MAP-Elites grid (observation dimension x reward AST nodes)
     store.py        the run directory: candidates.jsonl, code/, pending/, best_interface.py
     parallel.py     K sandboxed workers on one machine, a scheduler over ask/tell
+    batched.py      ``--batch G``: offline genomes G at a time as data (limen/genomes/),
+                    the cascade per genome, a scheduler over ask/tell
     distributed.py  the claim/grant protocol the ROS nodes share jobs with, and its driver
     ablate.py       ``limen ablate``: the paper's configurations side by side
 """

@@ -65,6 +65,7 @@ class Settings:
     save_policies: bool = False  # keep each trained candidate's best policy in policies/<id>/
     fitness: str = "final"  # final (the paper's) | robust (min of final and 2x-budget success)
     observe: str = "sim"  # sim (the paper's: φ reads the simulator) | robot (its sensors only)
+    batch: int = 0  # >0: offline genomes train this many at a time as data (limen/genomes/)
 
     def __post_init__(self):
         """The checks that need no task: a bad setting fails where it is made (the CLI,
@@ -74,6 +75,12 @@ class Settings:
         if self.fitness not in FITNESSES:
             raise ValueError(f"unknown fitness {self.fitness!r}: final or robust")
         check_mode(self.observe)
+        if not isinstance(self.batch, int) or self.batch < 0:
+            raise ValueError(f"batch must be a whole number of genomes, not {self.batch!r}")
+        if self.batch:
+            from limen.evolution.batched import refuse
+            if why := refuse(self):
+                raise ValueError(why)
 
     def budget_on(self, task):
         """The task's Budget with this run's overrides."""
@@ -230,7 +237,7 @@ class Evolution:
         """A sandboxed worker with the run's limits and the task's environment (+ ``env``)."""
         return Worker(Limits(self.s.seconds, self.s.memory_mb), env=worker_env(self.task, env),
                       warmup=("limen.training.evaluate:warm_job",
-                              {"task": self.s.task, **self._mode()}))
+                              {"task": self.s.task, **self.mode_args()}))
 
     def workers_per_device(self) -> int:
         """Workers per GPU: the run's setting, else the task's measured default, at most
@@ -324,9 +331,9 @@ class Evolution:
     def _job_at(self, record: dict, budget: dict) -> dict:
         return {"task": self.s.task, "observation": record["observation"],
                 "reward": record["reward"], "budget": budget, "ppo": self.s.ppo,
-                "seed": self.s.seed, **self._mode()}
+                "seed": self.s.seed, **self.mode_args()}
 
-    def _mode(self) -> dict:
+    def mode_args(self) -> dict:
         """The observe mode as a job argument: none in sim mode, as jobs were before it."""
         return {} if self.s.observe == "sim" else {"observe": self.s.observe}
 
@@ -396,6 +403,9 @@ class Evolution:
         return candidate.record
 
     def run(self) -> dict | None:
+        if self.s.batch:
+            from limen.evolution.batched import run_batched
+            return run_batched(self, self.s.batch)
         if self.s.devices or self.s.workers > 1:
             from limen.evolution.parallel import run_parallel
             return run_parallel(self)

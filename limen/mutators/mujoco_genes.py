@@ -95,3 +95,33 @@ def render(genome: dict, hints: dict) -> str:
                   "    reward = jnp.float32(0.0)\n" + "\n".join(rew_lines)
                   + "\n    return jnp.asarray(reward, jnp.float32)\n")
     return "\n\n".join(blocks)
+
+
+def render_library(hints: dict) -> str:
+    """Every feature and every term of the library as one program (limen/genomes/):
+    ``library_features()`` gives one function per feature, ``f(state)``, the feature as
+    ``get_observation`` casts it, and ``library_terms()`` one per term,
+    ``t(state, action, next_state, w)``, the term as ``compute_reward`` adds it at weight
+    ``w``; both in library order. Apart, so a genome computes only its own genes."""
+    features, terms = _table(hints, "features"), _table(hints, "terms")
+    helpers = (hints.get("helpers") or "").strip()
+    blocks = ["# LIMEN's offline library: every feature and term, weights as data\n"
+              "import jax\nimport jax.numpy as jnp\n",
+              f"GAMMA = {float(hints.get('gamma', 1.0))!r}  # discount of potential terms\n"]
+    blocks += [helpers + "\n"] if helpers else []
+    for i, (name, spec) in enumerate(features.items()):
+        blocks.append(f"def feature_{i}(state):  # {name}\n"
+                      f"    return jnp.asarray(jnp.ravel({spec[1]}), jnp.float32)\n")
+    for j, (name, spec) in enumerate(terms.items()):
+        expr = spec[1]
+        if _potential(expr) is not None:
+            fn = f"potential_{name}"
+            blocks.append(f"def {fn}(s):\n    return {_potential(expr)}\n")
+            expr = f"GAMMA * {fn}(next_state) - {fn}(state)"
+        blocks.append(f"def term_{j}(state, action, next_state, w):  # {name}\n"
+                      f"    return w * ({expr})\n")
+    blocks.append("def library_features():\n    return ("
+                  + "".join(f"feature_{i}, " for i in range(len(features))) + ")\n")
+    blocks.append("def library_terms():\n    return ("
+                  + "".join(f"term_{j}, " for j in range(len(terms))) + ")\n")
+    return "\n\n".join(blocks)

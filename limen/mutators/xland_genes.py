@@ -112,21 +112,23 @@ def _feature_code(name: str) -> str:
     }[kind]
 
 
-def _term_code(name: str, w: float) -> str:
+def _term_code(name: str, w: str) -> str:
+    """Term ``name`` with its weight ``w`` as source: a number (``repr(0.5)``), or ``W[3]``
+    in the library program, where the weights are data (limen/genomes/)."""
     if is_stage_gene(name):
         return _stage_term_code(name, w)
     return {
-        "sparse": f"{w!r} * jnp.where(met, 1.0 - 0.9 * next_state.step_num / MAX_STEPS, 0.0)",
-        "success": f"{w!r} * met",
-        "approach": f"{w!r} * same * (d0 - d1)",
-        "path": f"{w!r} * same * (p0 - p1)",
+        "sparse": f"{w} * jnp.where(met, 1.0 - 0.9 * next_state.step_num / MAX_STEPS, 0.0)",
+        "success": f"{w} * met",
+        "approach": f"{w} * same * (d0 - d1)",
+        "path": f"{w} * same * (p0 - p1)",
         # Milestones are potential differences (+w on reaching, -w on leaving), so a
         # policy cannot farm them by stepping in and out.
-        "adjacent": f"{w!r} * same * ((d1 <= 1).astype(jnp.float32) - (d0 <= 1))",
-        "facing": f"{w!r} * same * (_facing(next_state).astype(jnp.float32) - _facing(state))",
-        "pickup": f"{w!r} * (_holding(next_state) - _holding(state))",
-        "drop": f"-{w!r} * (_holding(next_state) < _holding(state)) * ~met",
-        "step": f"-{w!r}",
+        "adjacent": f"{w} * same * ((d1 <= 1).astype(jnp.float32) - (d0 <= 1))",
+        "facing": f"{w} * same * (_facing(next_state).astype(jnp.float32) - _facing(state))",
+        "pickup": f"{w} * (_holding(next_state) - _holding(state))",
+        "drop": f"-{w} * (_holding(next_state) < _holding(state)) * ~met",
+        "step": f"-{w}",
     }[name]
 
 
@@ -287,7 +289,8 @@ _MET_NEAR = """    pos, cell = _front(next_state)
     return (action == 4) & near"""
 
 
-def render(genome: dict, hints: dict) -> str:
+def _head(genome: dict, hints: dict) -> str:
+    """The module-level helpers a program of ``genome`` calls."""
     near = bool(hints.get("target"))
     others = tuple(_obj(hints, o) for o in hints.get("others", []))
     head = _PREAMBLE.format(
@@ -300,15 +303,27 @@ def render(genome: dict, hints: dict) -> str:
         seen_second="TARGET" if near else "PICK",
         walk_goal=_WALK_NEAR if near else _WALK_HOLD,
     )
-    head += _stage_block(genome, hints)
-    obs_lines = "\n".join(f"        jnp.ravel({_feature_code(f)}),  # {f}" for f in genome["obs"])
+    return head + _stage_block(genome, hints)
+
+
+# What compute_reward computes before its terms (the terms read these names).
+_REWARD_START = """\
+    same = _holding(state) == _holding(next_state)  # no phase change this step
+    d0, d1 = _dist(state), _dist(next_state)
+    met = _met(state, action, next_state)
+"""
+# Only a genome with the walking-distance term pays for its search.
+_WALK = "    p0, p1 = _path(state)[0], _path(next_state)[0]\n"
+
+
+def render(genome: dict, hints: dict) -> str:
     terms = genome["reward"]
-    # Only a genome with the walking-distance term pays for its search.
-    walk = "    p0, p1 = _path(state)[0], _path(next_state)[0]\n" if "path" in terms else ""
-    rew_lines = walk + "\n".join(f"    reward = reward + {_term_code(t, float(w))}  # {t}"
-                             for t, w in terms.items())
+    obs_lines = "\n".join(f"        jnp.ravel({_feature_code(f)}),  # {f}" for f in genome["obs"])
+    rew_lines = (_WALK if "path" in terms else "") + "\n".join(
+        f"    reward = reward + {_term_code(t, repr(float(w)))}  # {t}" for t, w in terms.items())
     summary = json.dumps(genome, sort_keys=True)
-    return (f"# Written by LIMEN's offline mutator from the genome {summary}\n" + head + f'''
+    return (f"# Written by LIMEN's offline mutator from the genome {summary}\n"
+            + _head(genome, hints) + f'''
 
 def get_observation(state):
     parts = [
@@ -318,13 +333,34 @@ def get_observation(state):
 
 
 def compute_reward(state, action, next_state):
-    same = _holding(state) == _holding(next_state)  # no phase change this step
-    d0, d1 = _dist(state), _dist(next_state)
-    met = _met(state, action, next_state)
-    reward = jnp.float32(0.0)
+{_REWARD_START}    reward = jnp.float32(0.0)
 {rew_lines}
     return jnp.asarray(reward, jnp.float32)
 ''')
+
+
+def render_library(hints: dict) -> str:
+    """Every feature and every term of the library as one program (limen/genomes/):
+    ``library_features()`` gives one function per feature, ``f(state)``, the feature as
+    ``get_observation`` casts it, and ``library_terms()`` one per term,
+    ``t(state, action, next_state, w)``, the term as ``compute_reward`` adds it at weight
+    ``w``; both in library order. Apart, so a genome computes only its own genes."""
+    features, terms = feature_names(hints), list(reward_terms(hints))
+    everything = {"obs": features, "reward": dict.fromkeys(terms, 1.0)}
+    blocks = []
+    for i, f in enumerate(features):
+        blocks.append(f"def feature_{i}(state):  # {f}\n"
+                      f"    return jnp.ravel({_feature_code(f)}).astype(jnp.float32)\n")
+    for j, t in enumerate(terms):
+        walk = _WALK if t == "path" else ""
+        blocks.append(f"def term_{j}(state, action, next_state, w):  # {t}\n"
+                      f"{_REWARD_START}{walk}    return {_term_code(t, 'w')}\n")
+    listing = (f"def library_features():\n    return ("
+               + "".join(f"feature_{i}, " for i in range(len(features))) + ")\n\n\n"
+               f"def library_terms():\n    return ("
+               + "".join(f"term_{j}, " for j in range(len(terms))) + ")\n")
+    return ("# LIMEN's offline library: every feature and term, weights as data\n"
+            + _head(everything, hints) + "\n\n" + "\n\n".join(blocks) + "\n\n" + listing)
 
 
 # --- stages: goals reached through a chain (obtain one object, then use it with another)
@@ -407,11 +443,11 @@ def _stage_feature_code(name: str) -> str:
     }[kind]
 
 
-def _stage_term_code(name: str, w: float) -> str:
+def _stage_term_code(name: str, w: str) -> str:
     # Potential differences, gamma * P(s') - P(s): summed over a loop they pay nothing
     # (up to the discount), so a policy cannot farm them by undoing and redoing a stage.
     potential = "_advance" if name == "stage_advance" else f"_progress{int(name[5:].split('_')[0])}"
-    return f"{w!r} * (GAMMA * {potential}(next_state) - {potential}(state))"
+    return f"{w} * (GAMMA * {potential}(next_state) - {potential}(state))"
 
 
 _STAGE_HELPERS = '''

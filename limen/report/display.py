@@ -63,6 +63,9 @@ class Progress:
             chunk = f" {d['chunk']}/{d['chunks']}" if d.get("chunk") else ""
             point = f" success {_mean(d['point']['success']):.2f}" if d.get("point") else ""
             self.stage = d["stage"] + chunk + point
+        elif kind == "batch":
+            self.console.print(f"[dim]the genome trainer built in {d['build_s']:.0f} s "
+                               f"(compile {d['compile_s']:.0f} s): one for every genome[/]")
         elif kind == "stop":
             self.console.print(f"[yellow]{d['reason']}[/]")
         elif kind == "done":

@@ -56,6 +56,19 @@ def eval_metrics(task: Task, success, length, error) -> dict:
     return out
 
 
+def _unless_idle(fn, keep: bool = True):
+    """``fn(runner)`` where ``runner.genes.active``, else the runner (``keep``; else its key)
+    and zeros shaped as ``fn``'s metrics. Mapped over seeds it is a branch that skips the
+    work; vmapped it is a select, and the work is done and dropped."""
+    def run(runner):
+        shapes = jax.eval_shape(fn, runner)
+        def idle(r):
+            first = r if keep else r.key
+            return first, jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), shapes[1])
+        return jax.lax.cond(runner.genes.active, fn, idle, runner)
+    return run
+
+
 def seed_map(mode: str):
     """How one seed's function runs over all seeds (``PPOConfig.seed_batching``)."""
     if mode == "auto":
@@ -68,10 +81,11 @@ def seed_map(mode: str):
 
 
 def assemble(task: Task, cfg, budget: Budget, steps: Plan, init_one, update,
-             evaluate) -> Trainer:
+             evaluate, skip_idle: bool = False) -> Trainer:
     """The trainer of one seed's ``init_one(key) -> runner``, ``update(runner, _) ->
     (runner, update_metrics row)`` and ``evaluate(runner, key) -> (success, length,
-    error)``."""
+    error)``. ``skip_idle``: a runner whose ``genes.active`` is False is passed through
+    untouched, with zero metrics (a genome trainer's empty batch slot)."""
     def train_one(runner):
         runner, m = jax.lax.scan(update, runner, None, steps.updates_per_chunk)
         return runner, chunk_metrics(m)
@@ -80,6 +94,9 @@ def assemble(task: Task, cfg, budget: Budget, steps: Plan, init_one, update,
         """The runner's next key and the eval metrics (reads the runner, does not donate it)."""
         key, k_eval = jax.random.split(runner.key)
         return key, eval_metrics(task, *evaluate(runner, k_eval))
+
+    if skip_idle:
+        train_one, eval_one = _unless_idle(train_one), _unless_idle(eval_one, keep=False)
 
     def advance_one(runner):
         runner, m = train_one(runner)

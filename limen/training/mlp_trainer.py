@@ -26,9 +26,16 @@ from limen.training.rollout import Envs, start_runner, step_envs
 
 
 def make_mlp_trainer(task: Task, observe, reward, obs_dim: int, budget: Budget,
-                     cfg: PPOConfig, privileged_dim: int = 0) -> Trainer:
+                     cfg: PPOConfig, privileged_dim: int = 0, genes: bool = False) -> Trainer:
     """``privileged_dim`` > 0: ``observe`` returns φ's ``obs_dim`` values and then that many
-    privileged ones (robot mode): the critic reads all, the actor φ's alone."""
+    privileged ones (robot mode): the critic reads all, the actor φ's alone.
+
+    ``genes``: a genome trainer (limen/genomes/): φ and R take a genome's ``Genes`` as their
+    last argument, ``init`` takes ``(keys, genes)`` and each runner carries its own, so one
+    compile serves every genome. φ's first ``genes.obs_dim`` values are the genome's, the
+    rest zeros (zero inputs: zero gradients), and the first layers start at the scale they
+    would have for the genome's own size. A runner whose ``genes.active`` is False is not
+    trained or evaluated (where seeds map, it costs nothing)."""
     continuous = not task.discrete
     E, T, K = budget.num_envs, budget.num_steps, cfg.rollouts_per_update
     steps = plan(budget, K)
@@ -48,21 +55,25 @@ def make_mlp_trainer(task: Task, observe, reward, obs_dim: int, budget: Budget,
             return policy_apply(params, x, act)
         return policy_apply(params, x[..., :obs_dim], act, critic_obs=x)
 
-    def init_one(key):
+    def init_one(arg):
+        key, g = arg if genes else (arg, None)
         k_net, k_env, key = jax.random.split(key, 3)
         params = init_policy(k_net, obs_dim, n_act, cfg.hidden, cfg.critic_hidden,
                              cfg.init_log_std if continuous else None, critic_dim=full_dim)
-        return start_runner(envs, params, tx.init(params), k_env, key, E,
-                            obs_stats=init_obs_stats(full_dim))
+        if genes:
+            params = genome_scale(params, obs_dim, g.obs_dim)
+        return start_runner(envs.with_genes(g), params, tx.init(params), k_env, key, E,
+                            obs_stats=init_obs_stats(full_dim), genes=g)
 
     def env_step(runner, _):
         key, k_act, k_step, k_reset = jax.random.split(runner.key, 4)
         out_pi, value = forward(runner.params, runner.obs_stats, runner.obs)
         action, logp = sample_action(runner.params, out_pi, k_act, continuous)
-        moved, out, r, done, stats = step_envs(envs, runner, env_action(action, continuous),
+        bound = envs.with_genes(runner.genes)
+        moved, out, r, done, stats = step_envs(bound, runner, env_action(action, continuous),
                                                k_step, k_reset)
         if continuous:  # a time-limit cut is not an end: bootstrap from the final state
-            final_obs, _ = envs.observe(out.state)
+            final_obs, _ = bound.observe(out.state)
             _, final_v = forward(runner.params, runner.obs_stats, final_obs)
             cut = out.done & ~out.terminated
             r = r + cfg.gamma * jax.lax.stop_gradient(final_v) * cut
@@ -114,6 +125,20 @@ def make_mlp_trainer(task: Task, observe, reward, obs_dim: int, budget: Budget,
             if sample_eval:
                 action = sample_action(runner.params, out_pi, key, continuous)[0]
             return env_action(action, continuous), memory
-        return evaluate_episodes(envs, cfg, budget.eval_episodes, key, policy)
+        return evaluate_episodes(envs.with_genes(runner.genes), cfg, budget.eval_episodes, key,
+                                 policy)
 
-    return assemble(task, cfg, budget, steps, init_one, update, evaluate)
+    return assemble(task, cfg, budget, steps, init_one, update, evaluate, skip_idle=genes)
+
+
+def genome_scale(params, inputs: int, used):
+    """Scale the first layers' rows so that the ``used`` inputs (a genome's, at the front)
+    meet weights of the size an orthogonal layer of ``used`` inputs has: its rows have norm
+    ``scale * sqrt(min(1, hidden / fan_in))``, and the layer was drawn for ``inputs``."""
+    def first(layers):
+        w = layers[0]["w"]
+        h = w.shape[1]
+        ratio = jnp.sqrt(jnp.maximum(inputs, h) / jnp.maximum(used, h).astype(jnp.float32))
+        rows = jnp.arange(w.shape[0]) < inputs  # the critic's privileged rows stay as drawn
+        return [{**layers[0], "w": w * jnp.where(rows, ratio, 1.0)[:, None]}] + layers[1:]
+    return {**params, "actor": first(params["actor"]), "critic": first(params["critic"])}

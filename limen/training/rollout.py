@@ -37,6 +37,15 @@ class Envs(NamedTuple):
     observe_one: Callable  # φ(state)
     reward_one: Callable  # R(state, action, next_state)
 
+    def with_genes(self, genes) -> "Envs":
+        """These environments with φ(state, genes) and R(s, a, s', genes) bound to one
+        genome (a genome trainer's φ and R take the genes as data; limen/genomes/)."""
+        if genes is None:
+            return self
+        observe, reward = self.observe_one, self.reward_one
+        return self._replace(observe_one=lambda s: observe(s, genes),
+                             reward_one=lambda s, a, n: reward(s, a, n, genes))
+
     def reset(self, key, n: int):
         return jax.vmap(self.task.reset)(jax.random.split(key, n))
 
@@ -78,6 +87,7 @@ class Runner(NamedTuple):
     hidden: Any = None  # GRU: (E, H) memory before the next step
     prev_action: Any = None  # GRU: (E,) int32, the last action taken
     prev_reward: Any = None  # GRU: (E,) float32, the last evolved reward
+    genes: Any = None  # a genome trainer's: the genome φ and R read (limen/genomes/library.py)
 
 
 def start_runner(envs: Envs, params, opt_state, k_env, key, n: int, **network) -> Runner:

@@ -25,11 +25,19 @@ TRAINERS = {"mlp": make_mlp_trainer, "gru": make_gru_trainer}  # by PPOConfig.ne
 
 
 def make_trainer(task: Task, observe, reward, obs_dim: int, budget: Budget,
-                 cfg: PPOConfig = PPOConfig(), privileged_dim: int = 0) -> Trainer:
+                 cfg: PPOConfig = PPOConfig(), privileged_dim: int = 0,
+                 genes: bool = False) -> Trainer:
     """The trainer of φ (``observe``, ``obs_dim`` values) and R (``reward``) on ``task``.
     ``privileged_dim``: ``observe`` appends that many values that only the critic reads
-    (robot mode's asymmetric actor-critic; the MLP trainer only)."""
+    (robot mode's asymmetric actor-critic; the MLP trainer only). ``genes``: a genome
+    trainer, φ and R taking a genome as data (limen/genomes/; the MLP trainer only)."""
     check_config(task, cfg)
+    if genes and cfg.network != "mlp":
+        raise ValueError(f"genomes as data (--batch) need the MLP trainer, not network "
+                         f"{cfg.network!r}")
+    if genes:
+        return make_mlp_trainer(task, observe, reward, obs_dim, budget, cfg, privileged_dim,
+                                genes=True)
     if not privileged_dim:
         return TRAINERS[cfg.network](task, observe, reward, obs_dim, budget, cfg)
     if cfg.network != "mlp":

@@ -1,0 +1,155 @@
+"""Genomes as data against one program per genome (issue 40), measured in one run.
+
+    python bench/bench_genomes.py runs [--task T] [--iterations N] [--batch G[,G2...]]
+        [--today "extra limen evolve flags"] [--batched "extra flags"]
+
+runs the same offline evolution twice, as today (a program per candidate, compiled) and
+with ``--batch G`` (one trainer per task, genomes as data), each from an empty compile
+cache, and prints both wall times, their ratio, and each run's best and median success.
+
+    python bench/bench_genomes.py candidates [--task T] [--genomes G] [--scale S]
+
+trains the same G offline genomes (budget x S) both ways in this process: one compile
+and training each through ``evaluate_interface``, then all G in one ``Batch``. It prints
+compile and training seconds, and each genome's success both ways.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shlex
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+
+def _evolve(out: Path, task: str, iterations: int, extra: list[str]) -> dict:
+    cache = tempfile.mkdtemp(prefix="limen-bench-cache-")
+    env = {**os.environ, "LIMEN_CACHE": cache}
+    env.pop("JAX_COMPILATION_CACHE_DIR", None)
+    cmd = [sys.executable, "-m", "limen.cli", "evolve", "--task", task, "--mutator", "offline",
+           "--iterations", str(iterations), "--out", str(out), *extra]
+    t0 = time.perf_counter()
+    r = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    if r.returncode != 0:
+        raise SystemExit(f"{' '.join(cmd)} failed:\n{r.stdout[-3000:]}\n{r.stderr[-3000:]}")
+    records = [json.loads(x) for x in (out / "candidates.jsonl").read_text().splitlines()]
+    fit = [x["fitness"] for x in records if x.get("ok")]
+    return {"wall_s": wall, "records": len(records), "trained": len(fit),
+            "best": max(fit, default=0.0), "median": statistics.median(fit) if fit else 0.0,
+            "cmd": " ".join(cmd[2:])}
+
+
+def runs(args) -> None:
+    root = Path(args.root or tempfile.mkdtemp(prefix="limen-bench-genomes-"))
+    today = _evolve(root / "today", args.task, args.iterations, shlex.split(args.today))
+    _line("today", today)
+    for g in [int(x) for x in str(args.batch).split(",")]:
+        batched = _evolve(root / f"batch{g}", args.task, args.iterations,
+                          ["--batch", str(g), *shlex.split(args.batched)])
+        _line(f"batch {g}", batched)
+        print(f"batch {g} / today wall time: {batched['wall_s'] / today['wall_s']:.2f} "
+              f"({today['wall_s'] / batched['wall_s']:.2f}x faster)", flush=True)
+    print(f"runs in {root}")
+
+
+def _line(name: str, r: dict) -> None:
+    print(f"{name:>9}: {r['wall_s']:7.1f} s  {r['records']} candidates ({r['trained']} "
+          f"trained)  best {r['best']:.3f}  median {r['median']:.3f}   limen {r['cmd']}",
+          flush=True)
+
+
+def candidates(args) -> None:
+    import random
+
+    import numpy as np
+
+    from limen.genomes.engine import Batch
+    from limen.mutators.base import MutationContext
+    from limen.mutators.offline import OfflineMutator
+    from limen.safety.program import Interface
+    from limen.task import gate_passes, load_task
+    from limen.training import cpu_linalg
+    from limen.training.config import config_for
+    from limen.training.evaluate import _transitions, evaluate_interface
+
+    cpu_linalg.install()
+    task = load_task(args.task)
+    b = task.budget
+    budget = b._replace(full_steps=int(b.full_steps * args.scale),
+                        cascade_steps=int(b.cascade_steps * args.scale))
+    cfg = config_for(task)
+    _transitions(task)
+    mutator, genomes = OfflineMutator(), []
+    for i in range(args.genomes):  # children of the default, as a run's first proposals
+        ctx = MutationContext(task, None, [], [], [], random.Random(f"bench:{i}"), i + 1)
+        genomes.append(mutator.propose(ctx).meta["genome"])
+
+    ordinary, t0 = [], time.perf_counter()
+    for g in genomes:
+        source = mutator.library(task).render(g, task.offline)
+        out = evaluate_interface(task, Interface(source, source), budget, cfg)
+        ordinary.append(out)
+    ordinary_s = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    batch = Batch(task, budget, cfg, 0, len(genomes))
+    build_s = time.perf_counter() - t0
+    batch.assign([{"id": str(i), "genome": g} for i, g in enumerate(genomes)])
+    live, result, done = set(range(len(genomes))), {}, 0
+    while live:
+        metrics = batch.chunk()
+        done += 1
+        for i in list(live):
+            m = metrics[i]
+            gate = (done == batch.trainer.cascade_chunks < batch.trainer.chunks
+                    and not gate_passes(float(np.mean(m[budget.cascade_metric])),
+                                        budget.cascade_metric, budget.cascade_threshold))
+            if gate or done == batch.trainer.chunks:
+                result[i] = (float(np.mean(m["eval_success"])), "cascade" if gate else "full")
+                live.discard(i)
+        batch.assign([{"id": str(i), "genome": g} if i in live else None
+                      for i, g in enumerate(genomes)])
+    batched_s = time.perf_counter() - t0
+
+    compile_s = sum(o["timings"].get("compile_s", 0) for o in ordinary)
+    run_s = sum(o["timings"].get("run_s", 0) for o in ordinary)
+    print(f"task {task.name}, {len(genomes)} genomes, budget x{args.scale} "
+          f"({budget.full_steps:,} steps x {budget.seeds} seeds)")
+    print(f"one program each: {ordinary_s:7.1f} s  (compile {compile_s:.1f} s, "
+          f"training {run_s:.1f} s)")
+    print(f"  one batch of {len(genomes)}: {batched_s:7.1f} s  (build and compile "
+          f"{build_s:.1f} s, compile {batch.compile_s:.1f} s)")
+    print(f"batched / one program each: {batched_s / ordinary_s:.2f}")
+    for i, (g, o) in enumerate(zip(genomes, ordinary)):
+        print(f"  genome {i}: program {o['fitness']:.3f} at {o['stage']}, as data "
+              f"{result[i][0]:.3f} at {result[i][1]}   {json.dumps(g, sort_keys=True)}")
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="what", required=True)
+    r = sub.add_parser("runs")
+    r.add_argument("--task", default="gridworld-easy")
+    r.add_argument("--iterations", type=int, default=4)
+    r.add_argument("--batch", default="4", help="G, or several: 8,16")
+    r.add_argument("--root", default=None, help="where the runs go (a temporary folder)")
+    r.add_argument("--today", default="", help="extra flags of the run as today")
+    r.add_argument("--batched", default="", help="extra flags of the batched run")
+    c = sub.add_parser("candidates")
+    c.add_argument("--task", default="gridworld-easy")
+    c.add_argument("--genomes", type=int, default=4)
+    c.add_argument("--scale", type=float, default=1.0, help="of the task's budget")
+    args = p.parse_args()
+    runs(args) if args.what == "runs" else candidates(args)
+
+
+if __name__ == "__main__":
+    main()
