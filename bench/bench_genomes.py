@@ -7,11 +7,16 @@ runs the same offline evolution twice, as today (a program per candidate, compil
 with ``--batch G`` (one trainer per task, genomes as data), each from an empty compile
 cache, and prints both wall times, their ratio, and each run's best and median success.
 
-    python bench/bench_genomes.py candidates [--task T] [--genomes G] [--scale S]
+    python bench/bench_genomes.py candidates [--task T] [--genomes G] [--scale S] [--envs E]
 
 trains the same G offline genomes (budget x S) both ways in this process: one compile
 and training each through ``evaluate_interface``, then all G in one ``Batch``. It prints
 compile and training seconds, and each genome's success both ways.
+
+    python bench/bench_genomes.py chunk [--task T] [--genome JSON] [--widths 98,192]
+
+times one genome's chunk of training in the library trainer at each width of φ, and as
+its rendered program.
 """
 
 from __future__ import annotations
@@ -83,7 +88,8 @@ def candidates(args) -> None:
     task = load_task(args.task)
     b = task.budget
     budget = b._replace(full_steps=int(b.full_steps * args.scale),
-                        cascade_steps=int(b.cascade_steps * args.scale))
+                        cascade_steps=int(b.cascade_steps * args.scale),
+                        **({"num_envs": args.envs} if args.envs else {}))
     cfg = config_for(task)
     _transitions(task)
     mutator, genomes = OfflineMutator(), []
@@ -126,10 +132,43 @@ def candidates(args) -> None:
           f"training {run_s:.1f} s)")
     print(f"  one batch of {len(genomes)}: {batched_s:7.1f} s  (build and compile "
           f"{build_s:.1f} s, compile {batch.compile_s:.1f} s)")
-    print(f"batched / one program each: {batched_s / ordinary_s:.2f}")
+    print(f"batched / one program each: {batched_s / ordinary_s:.2f}; candidates per hour "
+          f"{3600 * len(genomes) / ordinary_s:.0f} one program each, "
+          f"{3600 * len(genomes) / batched_s:.0f} batched")
     for i, (g, o) in enumerate(zip(genomes, ordinary)):
         print(f"  genome {i}: program {o['fitness']:.3f} at {o['stage']}, as data "
               f"{result[i][0]:.3f} at {result[i][1]}   {json.dumps(g, sort_keys=True)}")
+
+
+def chunk(args) -> None:
+    """One genome's chunk time as a program and in the library trainer at each width."""
+    from limen.genomes import library
+    from limen.genomes.engine import Batch
+    from limen.safety.program import Interface
+    from limen.task import load_task
+    from limen.training import cpu_linalg
+    from limen.training.config import config_for
+    from limen.training.evaluate import _transitions, evaluate_interface
+
+    cpu_linalg.install()
+    task = load_task(args.task)
+    _transitions(task)
+    budget = task.budget._replace(full_steps=args.steps, cascade_steps=args.steps, chunks=2)
+    cfg, genome = config_for(task), json.loads(args.genome)
+    for width in [int(w) for w in args.widths.split(",")]:
+        library.WIDTH = width
+        batch = Batch(task, budget, cfg, 0, 1)
+        batch.assign([{"id": "g", "genome": genome}])
+        batch.chunk()  # the first chunk's dispatch warms up
+        t0 = time.perf_counter()
+        batch.chunk()
+        print(f"library trainer, width {batch.library.width}: "
+              f"{time.perf_counter() - t0:.2f} s a chunk", flush=True)
+    source = library.LIBRARIES[task.family].render(genome, task.offline)
+    out = evaluate_interface(task, Interface(source, source), budget, cfg)
+    print(f"the rendered program (obs_dim {out['obs_dim']}): "
+          f"{out['timings']['run_s'] / len(out['curves']):.2f} s a chunk (mean of "
+          f"{len(out['curves'])}, the first included), compile {out['timings']['compile_s']:.1f} s")
 
 
 def main() -> None:
@@ -147,8 +186,14 @@ def main() -> None:
     c.add_argument("--task", default="gridworld-easy")
     c.add_argument("--genomes", type=int, default=4)
     c.add_argument("--scale", type=float, default=1.0, help="of the task's budget")
+    c.add_argument("--envs", type=int, default=None, help="environments per seed (the task's)")
+    k = sub.add_parser("chunk")
+    k.add_argument("--task", default="gridworld-easy")
+    k.add_argument("--genome", default='{"obs": ["view7"], "reward": {"sparse": 1.0}}')
+    k.add_argument("--widths", default="98,192")
+    k.add_argument("--steps", type=int, default=262144, help="per seed, in 2 chunks")
     args = p.parse_args()
-    runs(args) if args.what == "runs" else candidates(args)
+    {"runs": runs, "candidates": candidates, "chunk": chunk}[args.what](args)
 
 
 if __name__ == "__main__":

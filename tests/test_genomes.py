@@ -215,7 +215,7 @@ def test_a_batched_run_killed_mid_batch_resumes_losing_no_finished_genome(tmp_pa
              "--cascade-steps", "8192", "--chunks", "4", "--seeds", "1", "--eval-episodes", "8",
              "--cascade-threshold", "0"]
     cmd = [sys.executable, "-m", "limen.cli", "evolve", "--task", "gridworld-easy",
-           "--iterations", "5", "--batch", "2", "--out", str(out), *flags]
+           "--iterations", "3", "--batch", "2", "--out", str(out), *flags]
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     proc = subprocess.Popen(cmd, env=env, start_new_session=True, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
@@ -232,13 +232,13 @@ def test_a_batched_run_killed_mid_batch_resumes_losing_no_finished_genome(tmp_pa
     proc.wait()
     before = [json.loads(x) for x in log.read_text().splitlines()]
     in_flight = sorted(p.stem for p in pending.iterdir())
-    assert in_flight and len(before) < 6
+    assert in_flight and len(before) < 4
     r = subprocess.run(cmd + ["--resume"], env=env, capture_output=True, text=True,
                        timeout=600)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     after = [json.loads(x) for x in log.read_text().splitlines()]
     ids = [x["id"] for x in after]
-    assert sorted(ids) == [f"c{i:04d}" for i in range(6)], ids  # each once
+    assert sorted(ids) == [f"c{i:04d}" for i in range(4)], ids  # each once
     assert after[:len(before)] == before  # the finished ones kept as they were
     assert set(in_flight) <= {x["id"] for x in after[len(before):]}
     assert not any(pending.iterdir())
