@@ -223,15 +223,18 @@ def test_a_batched_run_killed_mid_batch_resumes_losing_no_finished_genome(tmp_pa
     deadline = time.monotonic() + 400
     while time.monotonic() < deadline:  # a genome finished, others still in the batch
         lines = log.read_text().splitlines() if log.exists() else []
-        batched = [x for x in map(json.loads, lines) if x.get("worker") == "batch"]
-        if batched and pending.exists() and any(pending.iterdir()):
+        records = [json.loads(x) for x in lines]
+        waiting = {p.stem for p in pending.iterdir()} if pending.exists() else set()
+        # (a pending file outlives its record by a moment: the store clears it after)
+        if any(x.get("worker") == "batch" for x in records) and waiting - {
+                x["id"] for x in records}:
             break
         assert proc.poll() is None, "the run ended before it could be killed"
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     before = [json.loads(x) for x in log.read_text().splitlines()]
-    in_flight = sorted(p.stem for p in pending.iterdir())
+    in_flight = sorted({p.stem for p in pending.iterdir()} - {x["id"] for x in before})
     assert in_flight and len(before) < 4
     r = subprocess.run(cmd + ["--resume"], env=env, capture_output=True, text=True,
                        timeout=600)
