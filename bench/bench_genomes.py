@@ -79,10 +79,10 @@ def candidates(args) -> None:
     from limen.mutators.base import MutationContext
     from limen.mutators.offline import OfflineMutator
     from limen.safety.program import Interface
-    from limen.task import gate_passes, load_task
+    from limen.task import load_task
     from limen.training import cpu_linalg
     from limen.training.config import config_for
-    from limen.training.evaluate import _transitions, evaluate_interface
+    from limen.training.evaluate import _transitions, evaluate_interface, passes_cascade
 
     cpu_linalg.install()
     task = load_task(args.task)
@@ -115,8 +115,7 @@ def candidates(args) -> None:
         for i in list(live):
             m = metrics[i]
             gate = (done == batch.trainer.cascade_chunks < batch.trainer.chunks
-                    and not gate_passes(float(np.mean(m[budget.cascade_metric])),
-                                        budget.cascade_metric, budget.cascade_threshold))
+                    and not passes_cascade(m, budget))
             if gate or done == batch.trainer.chunks:
                 result[i] = (float(np.mean(m["eval_success"])), "cascade" if gate else "full")
                 live.discard(i)

@@ -22,7 +22,7 @@ import numpy as np
 
 from limen import stop
 from limen.evolution.parallel import worker_envs
-from limen.task import gate_passes
+from limen.training.evaluate import passes_cascade
 
 
 class Slot:
@@ -168,9 +168,8 @@ def _verdict(evo, slot: Slot, done: int, r: dict, size: int) -> dict | None:
     budget = evo.s.budget_on(evo.task)
     m = slot.curves[-1]
     per_seed = [float(x) for x in m["eval_success"]]
-    failed_gate = (done == r["cascade_chunks"] < r["chunks"] and not gate_passes(
-        float(np.mean(m[budget.cascade_metric])), budget.cascade_metric,
-        budget.cascade_threshold))
+    failed_gate = (done == r["cascade_chunks"] < r["chunks"]
+                   and not passes_cascade(m, budget))
     if not failed_gate and done < r["chunks"]:
         return None
     notes = [f"trained as data in a batch of {size} genomes on the task's library trainer "

@@ -28,7 +28,7 @@ class Batch:
     """One run's slots on one compiled trainer (built inside the worker)."""
 
     def __init__(self, task, budget, cfg, seed: int, slots: int):
-        from limen.training.evaluate import _transitions
+        from limen.training.evaluate import _transitions, privileged_program
         from limen.training.trainer import compile_trainer, make_trainer
 
         t0 = time.perf_counter()
@@ -37,8 +37,8 @@ class Batch:
         self.samples = sample_outputs(self.library, transitions)
         self.slots, self.seeds = slots, budget.seeds
         observe, privileged_dim = self.library.observe, 0
-        if task.sense is not None and task.privileged_observation:
-            observe, privileged_dim = _with_privileged(task, self.library, transitions)
+        if (privileged := privileged_program(task, transitions)) is not None:
+            observe, privileged_dim = _with_privileged(self.library, privileged)
         self.trainer = make_trainer(task, observe, self.library.reward, self.library.width,
                                     budget, cfg, privileged_dim, genes=True)
         keys = jax.random.split(jax.random.key(seed), budget.seeds)  # every genome's seeds
@@ -106,13 +106,8 @@ def _replace(runner, fresh, rows, active):
     return runner._replace(genes=runner.genes._replace(active=active))
 
 
-def _with_privileged(task, library: Library, transitions):
+def _with_privileged(library: Library, privileged):
     """Robot mode: the genome's φ on the sensors, then the sim default φ for the critic."""
-    from limen.safety.program import Interface, trace_interface
-
-    privileged = trace_interface(Interface(task.privileged_observation, task.default_reward),
-                                 task.constants, lambda: transitions)
-
     def observe(state, genes):
         return jnp.concatenate([library.observe(state, genes),
                                 privileged.get_observation(state)])

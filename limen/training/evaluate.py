@@ -72,14 +72,22 @@ def _transitions(task: Task):
     return _TRANSITIONS[id(task)][1]
 
 
+def privileged_program(task: Task, transitions):
+    """Robot mode: the task's sim default φ, checked, that only the critic reads (None in
+    sim mode)."""
+    if task.sense is None or not task.privileged_observation:
+        return None
+    return trace_interface(Interface(task.privileged_observation, task.default_reward),
+                           task.constants, lambda: transitions)
+
+
 def with_privileged(task: Task, checked, transitions):
     """What the trainer observes: φ, and in robot mode φ then the privileged observation
     (the task's sim default φ, on the full state) that only the critic reads; and the
     number of privileged values (0 in sim mode)."""
-    if task.sense is None or not task.privileged_observation:
+    privileged = privileged_program(task, transitions)
+    if privileged is None:
         return checked.get_observation, 0
-    privileged = trace_interface(Interface(task.privileged_observation, task.default_reward),
-                                 task.constants, lambda: transitions)
     actor = checked.get_observation
 
     def observe(state):
@@ -88,9 +96,11 @@ def with_privileged(task: Task, checked, transitions):
     return observe, privileged.obs_dim
 
 
-def _gate(point: dict, budget: Budget) -> float:
-    """The seed mean of the eval curve the cascade reads at its checkpoint."""
-    return float(np.mean(point[budget.cascade_metric]))
+def passes_cascade(point: dict, budget: Budget) -> bool:
+    """Whether a checkpoint's metrics (lists over seeds) pass the budget's cascade gate:
+    the seed mean of the curve it reads against its threshold."""
+    return gate_passes(float(np.mean(point[budget.cascade_metric])), budget.cascade_metric,
+                       budget.cascade_threshold)
 
 
 def evaluate_interface(task: Task, interface: Interface, budget: Budget | None = None,
@@ -168,8 +178,7 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
             out["curves"].append(m)
             per_seed = np.asarray(m["eval_success"])
             if chunk + 1 == trainer.cascade_chunks and trainer.cascade_chunks < trainer.chunks:
-                if not gate_passes(_gate(m, budget), budget.cascade_metric,
-                                   budget.cascade_threshold):
+                if not passes_cascade(m, budget):
                     out.update(stage="cascade", ok=True, fitness=float(per_seed.mean()),
                                per_seed=per_seed.tolist(), passed_cascade=False)
                     break
