@@ -34,7 +34,7 @@ class Slot:
         self.curves: list[dict] = []
         self.obs_dim = None
         self.run_s = 0.0
-        self.compile_s = 0.0
+        self.compile_s = self.build_s = 0.0  # the batch's, for the genomes it started with
 
     @property
     def id(self) -> str:
@@ -148,7 +148,8 @@ def _chunk(evo, worker, batch: list, token: str, waiting: list) -> None:
                 _tell(evo, slot, started)
                 batch[i] = None
                 continue
-            slot.obs_dim, slot.compile_s = started["obs_dim"], r["compile_s"] + r["build_s"]
+            slot.obs_dim = started["obs_dim"]
+            slot.compile_s, slot.build_s = r["compile_s"], r["build_s"]  # build holds compile
         m = r["metrics"][i]
         if m is None:
             continue
@@ -179,7 +180,8 @@ def _verdict(evo, slot: Slot, done: int, r: dict, size: int) -> dict | None:
             "per_seed": per_seed, "curves": slot.curves, "notes": notes,
             "passed_cascade": not failed_gate, "steps_per_seed": m["steps"],
             "batched": {"slots": size},
-            "timings": {"compile_s": slot.compile_s, "run_s": slot.run_s}}
+            "timings": {"build_s": slot.build_s, "compile_s": slot.compile_s,
+                        "run_s": slot.run_s}}
 
 
 def _tell(evo, slot: Slot, result: dict) -> None:
