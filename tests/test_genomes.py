@@ -14,6 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from compiles import Compiles
 from conftest import TINY
 
 from limen.evolution.evolve import Evolution, Settings
@@ -94,24 +95,8 @@ def test_a_gene_the_library_lacks_is_a_clear_error(easy):
         lib.genes(wide)
 
 
-class _Compiles:
-    """Counts XLA compilations and persistent-cache hits while it listens."""
-
-    def __init__(self):
-        from jax._src import dispatch, monitoring
-        self.count = 0
-        self.on = False
-        names = {dispatch.BACKEND_COMPILE_EVENT, "/jax/compilation_cache/cache_hits"}
-
-        def heard(event, *args, **kw):
-            if self.on and event in names:
-                self.count += 1
-        monitoring.register_event_listener(heard)
-        monitoring.register_event_duration_secs_listener(heard)
-
-
 def test_one_compile_serves_two_genomes(easy):
-    compiles = _Compiles()
+    compiles = Compiles()
     budget = easy.budget._replace(**TINY)
     batch = Batch(easy, budget, config_for(easy), 0, 2)
     first = [{"id": "a", "genome": SEEING}, {"id": "b", "genome": BLIND}]

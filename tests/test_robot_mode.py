@@ -266,6 +266,33 @@ def test_a_native_rollout_in_robot_mode_reads_the_sensor_draws_of_mjx():
     assert 0.002 < np.std(noisy) < 0.01  # the encoders' noise (std 0.005) is in the readings
 
 
+def test_a_transfer_compiles_its_programs_once_not_per_episode():
+    """A transfer of 100 episodes must not compile φ, R and the sensor streams 100 times
+    (on a GPU host that made one transfer take minutes): 4 episodes compile what 1 does."""
+    import dataclasses
+
+    from compiles import Compiles
+    from limen.robot.transfer import transfer
+
+    task = robot_task(dataclasses.replace(reacher_reach.make(max_steps=8), dynamics=None))
+    iface = Interface(task.default_observation, task.default_reward)
+
+    class Still:
+        def act(self, obs, rng=None):
+            return np.zeros(task.action_dim, np.float32)
+
+    compiles = Compiles()
+    transfer(task, iface, Still(), 1)  # warm: what any transfer compiles
+    counts = []
+    for episodes in (1, 4):
+        compiles.count, compiles.on = 0, True
+        result = transfer(task, iface, Still(), episodes)
+        compiles.on = False
+        assert result["episodes"] == episodes and result["mean_steps"] == 8
+        counts.append(compiles.count)
+    assert counts[0] == counts[1], counts
+
+
 def test_eval_transfer_rolls_the_policy_out_natively_in_robot_mode(tmp_path):
     iface = tmp_path / "robot_default.py"
     iface.write_text(reacher_reach.ROBOT_OBSERVATION + "\n\n" + reacher_reach.DEFAULT_REWARD)

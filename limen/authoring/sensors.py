@@ -127,11 +127,8 @@ class ErrorStream:
     (from the reset state's ``sim["sensors"]``), for a simulator that is not JAX."""
 
     def __init__(self, sensors: dict, errors: dict, dt: float):
-        import jax
-
         self.errors = errors
-        self._advance = jax.jit(lambda e, c: advance_errors(sensors, e, c, dt))
-        self._at = jax.jit(lambda e, c: error_at(sensors, e, c))
+        self._advance, self._at = _stream_functions(sensors, dt)
 
     def at(self, count: int) -> dict:
         """The errors at step ``count`` (call with 0, 1, 2, ... in turn), float64."""
@@ -140,6 +137,21 @@ class ErrorStream:
         if count > 0:
             self.errors = self._advance(self.errors, count)
         return {n: np.asarray(v, np.float64) for n, v in self._at(self.errors, count).items()}
+
+
+_STREAMS: dict = {}  # (id(sensors), dt) -> (sensors, advance, at): jitted once per task
+
+
+def _stream_functions(sensors: dict, dt: float):
+    """The jitted error steps for ``sensors``, built once: a transfer rolls out hundreds of
+    episodes, and new functions per episode would compile per episode."""
+    import jax
+
+    key = (id(sensors), dt)
+    if key not in _STREAMS:
+        _STREAMS[key] = (sensors, jax.jit(lambda e, c: advance_errors(sensors, e, c, dt)),
+                         jax.jit(lambda e, c: error_at(sensors, e, c)))
+    return _STREAMS[key][1:]
 
 
 def true_readings(sensors: dict, state, xp) -> dict:

@@ -105,11 +105,12 @@ class Episode:
 
 
 def rollout(task, interface: Interface, policy, steps: int | None = None,
-            seed: int = 0, sample: bool | None = None) -> Trajectory:
+            seed: int = 0, sample: bool | None = None, functions=None) -> Trajectory:
     """One episode of ``policy`` (anything with ``act(obs[, rng]) -> action``) on ``task``.
     ``sample`` draws discrete actions from the policy (default: for discrete tasks, as
-    their success is measured); continuous actions are always the mean."""
-    observe, reward = interface_functions(task, interface)
+    their success is measured); continuous actions are always the mean. ``functions``:
+    :func:`interface_functions` of ``interface``, for many episodes of one interface."""
+    observe, reward = functions or interface_functions(task, interface)
     episode = Episode(task, seed, steps)
     sense = Sensing(task, episode.start) if task.sense is not None else None
     rng = np.random.default_rng(seed) if (task.discrete if sample is None else sample) else None

@@ -13,7 +13,7 @@ import numpy as np
 
 def transfer(task, interface, policy, episodes: int, first_seed: int = 0) -> dict:
     """Roll ``policy`` out ``episodes`` times (seeds first_seed, first_seed + 1, ...)."""
-    from limen.robot.rollout import rollout
+    from limen.robot.rollout import interface_functions, rollout
 
     if task.native is None:
         raise ValueError(f"task {task.name} has no native simulator to transfer to")
@@ -22,8 +22,9 @@ def transfer(task, interface, policy, episodes: int, first_seed: int = 0) -> dic
     t0 = time.perf_counter()
     wins, steps = [], []
     with _on_the_cpu():
+        functions = interface_functions(task, interface)  # compiled once, not per episode
         for seed in range(first_seed, first_seed + episodes):
-            traj = rollout(task, interface, policy, seed=seed)
+            traj = rollout(task, interface, policy, seed=seed, functions=functions)
             wins.append(bool(traj.success))
             steps.append(traj.steps)
     return {"episodes": episodes, "success": float(np.mean(wins)),
