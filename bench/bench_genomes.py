@@ -5,7 +5,8 @@
 
 runs the same offline evolution twice, as today (a program per candidate, compiled) and
 with ``--batch G`` (one trainer per task, genomes as data), each from an empty compile
-cache, and prints both wall times, their ratio, and each run's best and median success.
+cache (``--warm``: each twice on one cache, seeds 0 then 1, the second measured), and
+prints both wall times, their ratio, and each run's best and median success.
 
     python bench/bench_genomes.py candidates [--task T] [--genomes G] [--scale S] [--envs E]
 
@@ -33,8 +34,9 @@ import time
 from pathlib import Path
 
 
-def _evolve(out: Path, task: str, iterations: int, extra: list[str]) -> dict:
-    cache = tempfile.mkdtemp(prefix="limen-bench-cache-")
+def _evolve(out: Path, task: str, iterations: int, extra: list[str],
+            cache: str | None = None) -> dict:
+    cache = cache or tempfile.mkdtemp(prefix="limen-bench-cache-")  # empty unless given
     env = {**os.environ, "LIMEN_CACHE": cache}
     env.pop("JAX_COMPILATION_CACHE_DIR", None)
     cmd = [sys.executable, "-m", "limen.cli", "evolve", "--task", task, "--mutator", "offline",
@@ -53,12 +55,25 @@ def _evolve(out: Path, task: str, iterations: int, extra: list[str]) -> dict:
 
 def runs(args) -> None:
     root = Path(args.root or tempfile.mkdtemp(prefix="limen-bench-genomes-"))
-    today = _evolve(root / "today", args.task, args.iterations, shlex.split(args.today))
-    _line("today", today)
+
+    def measured(name: str, extra: list[str]) -> dict:
+        """The run from an empty compile cache; with --warm, from the cache that a first
+        run (seed 0) filled, with another seed so its genomes are new: a user's second run
+        on one machine, not a replay of the first."""
+        if not args.warm:
+            return _evolve(root / name, args.task, args.iterations, extra)
+        cache = tempfile.mkdtemp(prefix="limen-bench-cache-")
+        _line(f"{name} cold", _evolve(root / f"{name}-cold", args.task, args.iterations,
+                                      [*extra, "--seed", "0"], cache))
+        return _evolve(root / name, args.task, args.iterations, [*extra, "--seed", "1"],
+                       cache)
+
+    warm = " warm" if args.warm else ""
+    today = measured("today", shlex.split(args.today))
+    _line("today" + warm, today)
     for g in [int(x) for x in str(args.batch).split(",")]:
-        batched = _evolve(root / f"batch{g}", args.task, args.iterations,
-                          ["--batch", str(g), *shlex.split(args.batched)])
-        _line(f"batch {g}", batched)
+        batched = measured(f"batch{g}", ["--batch", str(g), *shlex.split(args.batched)])
+        _line(f"batch {g}{warm}", batched)
         print(f"batch {g} / today wall time: {batched['wall_s'] / today['wall_s']:.2f} "
               f"({today['wall_s'] / batched['wall_s']:.2f}x faster)", flush=True)
     print(f"runs in {root}")
@@ -181,6 +196,8 @@ def main() -> None:
     r.add_argument("--root", default=None, help="where the runs go (a temporary folder)")
     r.add_argument("--today", default="", help="extra flags of the run as today")
     r.add_argument("--batched", default="", help="extra flags of the batched run")
+    r.add_argument("--warm", action="store_true",
+                   help="run each twice on one compile cache and compare the second runs")
     c = sub.add_parser("candidates")
     c.add_argument("--task", default="gridworld-easy")
     c.add_argument("--genomes", type=int, default=4)
