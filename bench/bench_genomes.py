@@ -14,6 +14,12 @@ trains the same G offline genomes (budget x S) both ways in this process: one co
 and training each through ``evaluate_interface``, then all G in one ``Batch``. It prints
 compile and training seconds, and each genome's success both ways.
 
+    python bench/bench_genomes.py build [--task T] [--slots G]
+
+builds the task's batch (state sampling, library, the library trainer's compile) in a
+fresh process twice on one compile cache, empty at first: the compile a run pays once,
+and what is left of it when an earlier run of the task filled the cache.
+
     python bench/bench_genomes.py chunk [--task T] [--genome JSON] [--widths 98,192]
 
 times one genome's chunk of training in the library trainer at each width of φ, and as
@@ -185,6 +191,35 @@ def chunk(args) -> None:
           f"{len(out['curves'])}, the first included), compile {out['timings']['compile_s']:.1f} s")
 
 
+_BUILD = """
+import json, sys, time
+t0 = time.perf_counter()
+from limen.genomes.engine import Batch
+from limen.task import load_task
+from limen.training import cpu_linalg
+from limen.training.config import config_for
+cpu_linalg.install()
+task = load_task(sys.argv[1])
+t1 = time.perf_counter()
+b = Batch(task, task.budget, config_for(task), 0, int(sys.argv[2]))
+print(json.dumps({"import_s": t1 - t0, "build_s": b.build_s, "compile_s": b.compile_s}))
+"""
+
+
+def build(args) -> None:
+    cache = tempfile.mkdtemp(prefix="limen-bench-cache-")
+    env = {**os.environ, "JAX_COMPILATION_CACHE_DIR": cache}
+    for name in ("empty cache", "warm cache"):
+        r = subprocess.run([sys.executable, "-c", _BUILD, args.task, str(args.slots)],
+                           env=env, capture_output=True, text=True)
+        if r.returncode != 0:
+            raise SystemExit(r.stderr[-3000:])
+        t = json.loads(r.stdout.strip().splitlines()[-1])
+        print(f"{args.task}, {args.slots} slots, {name}: build {t['build_s']:.1f} s, of which "
+              f"compile {t['compile_s']:.1f} s (imports and task {t['import_s']:.1f} s)",
+              flush=True)
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -203,13 +238,16 @@ def main() -> None:
     c.add_argument("--genomes", type=int, default=4)
     c.add_argument("--scale", type=float, default=1.0, help="of the task's budget")
     c.add_argument("--envs", type=int, default=None, help="environments per seed (the task's)")
+    b = sub.add_parser("build")
+    b.add_argument("--task", default="gridworld-medium")
+    b.add_argument("--slots", type=int, default=8)
     k = sub.add_parser("chunk")
     k.add_argument("--task", default="gridworld-easy")
     k.add_argument("--genome", default='{"obs": ["view7"], "reward": {"sparse": 1.0}}')
     k.add_argument("--widths", default="98,192")
     k.add_argument("--steps", type=int, default=262144, help="per seed, in 2 chunks")
     args = p.parse_args()
-    {"runs": runs, "candidates": candidates, "chunk": chunk}[args.what](args)
+    {"runs": runs, "candidates": candidates, "build": build, "chunk": chunk}[args.what](args)
 
 
 if __name__ == "__main__":
