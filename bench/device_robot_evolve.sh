@@ -12,6 +12,8 @@
 #
 #   bash bench/device_robot_evolve.sh OUTDIR SECONDS [ITERATIONS] [limen evolve args...]
 #
+# WORKERS (environment, default 2) candidates train at once on GPU 0. Every candidate's
+# best-seed policy is kept (--save-policies); the archive carries the best two.
 # SECONDS is the time this script may take in all: the evolution gets SECONDS-60, the
 # rest is for its stop (SIGINT, SIGKILL 30 s later) and the packing. The task's own budget
 # (the one the robot default's 0.302 was measured at), two workers sharing GPU 0. Evolve
@@ -45,8 +47,8 @@ start=$(date +%s)
 evolve_s=$(( limit > 120 ? limit - 60 : limit / 2 ))
 echo "evolve for at most $evolve_s s" | tee -a "$log"
 timeout -s INT -k 30 "$evolve_s" "$py" -m limen.cli evolve --task "$task" --observe robot \
-  --mutator offline --iterations "$iters" --devices 0 --workers-per-device 2 \
-  --out "$run" ${resume[@]+"${resume[@]}"} "$@" 2>&1 | grep --line-buffered -v Warning | tee -a "$log"
+  --mutator offline --iterations "$iters" --devices 0 --workers-per-device "${WORKERS:-2}" \
+  --save-policies --out "$run" ${resume[@]+"${resume[@]}"} "$@" 2>&1 | grep --line-buffered -v Warning | tee -a "$log"
 rc=${PIPESTATUS[0]}
 echo "evolve exit $rc, wall $(( $(date +%s) - start )) s" | tee -a "$log"
 [ -f "$run/run.json" ] || { echo "error: no run was created" >&2; exit 1; }
@@ -55,7 +57,24 @@ echo "- $(date -u +%FT%TZ) ${gpu:-no GPU}: $(( $(date +%s) - start )) s, evolve 
   "candidates $before -> $(cat "$run/candidates.jsonl" 2>/dev/null | wc -l)" >> "$run/calls.md"
 
 archive=$out/run-$task-robot.tgz
+# Policies of the best two candidates only (about 1 MB each; a call brings back 16 MiB):
+# their native transfer runs after the call, on any machine's CPU (limen transfer).
+keep=$("$py" - "$run" <<'EOF2'
+import json, sys
+from pathlib import Path
+run = Path(sys.argv[1])
+recs = [json.loads(l) for l in (run / "candidates.jsonl").read_text().splitlines() if l.strip()]
+recs = [r for r in recs if r.get("ok") and (run / "policies" / r["id"]).is_dir()]
+recs.sort(key=lambda r: -(r.get("fitness") or 0.0))
+print(" ".join(f"{run.name}/policies/{r['id']}" for r in recs[:2]))
+EOF2
+)
 tar czf "$archive" --exclude=policies -C "$(dirname "$run")" "$(basename "$run")"
+if [ -n "$keep" ]; then
+  gunzip "$archive" && tar rf "${archive%.tgz}.tar" -C "$(dirname "$run")" $keep \
+    && gzip -c "${archive%.tgz}.tar" > "$archive" && rm "${archive%.tgz}.tar"
+  echo "with the policies of $keep" | tee -a "$log"
+fi
 echo "packed $(cat "$run/candidates.jsonl" 2>/dev/null | wc -l) candidates into $archive" \
   "($(stat -c %s "$archive") bytes)" | tee -a "$log"
 tail -25 "$out/show-$task-robot.txt"

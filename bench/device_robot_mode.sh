@@ -21,8 +21,11 @@ nvidia-smi --query-gpu=name --format=csv,noheader > "$out/device.txt" 2>&1
 run() {  # name task observe interface
   local name=$1 task=$2 observe=$3 iface=$4
   [ -s "$have/$name.json" ] || [ -s "$out/$name.json" ] && return 0
+  local moved=(--transfer 100)
+  # TRANSFER=0: no transfer here; the policy is saved for limen transfer on another machine
+  [ "${TRANSFER:-100}" = 0 ] && moved=(--policy "$out/$name.policy")
   { time python3 -m limen.cli eval --task "$task" --observe "$observe" --interface "$iface" \
-      --transfer 100 --no-sandbox --json > "$out/$name.json.part"; } 2> "$out/$name.log" \
+      "${moved[@]}" --no-sandbox --json > "$out/$name.json.part"; } 2> "$out/$name.log" \
     && mv "$out/$name.json.part" "$out/$name.json"
 }
 list=(

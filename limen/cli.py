@@ -167,6 +167,8 @@ def _evolve_settings(args, store):
             settings.workers_per_device = args.workers_per_device
         if args.batch is not None:
             settings.batch = args.batch
+        if args.save_policies:  # from here on; earlier candidates' policies are not kept
+            settings.save_policies = True
         if args.ppo and settings.ppo.get("preset") != args.ppo:
             raise ValueError(f"--ppo {args.ppo}: a resumed run keeps the trainer it started "
                              "with")
@@ -190,7 +192,7 @@ def _evolve_settings(args, store):
                     devices=[d for d in (args.devices or "").split(",") if d],
                     workers_per_device=args.workers_per_device,
                     fitness=args.fitness, observe=args.observe or "sim",
-                    batch=args.batch or 0)
+                    batch=args.batch or 0, save_policies=args.save_policies)
 
 
 def _add_observe_flag(p: argparse.ArgumentParser):
@@ -387,6 +389,54 @@ def cmd_eval(args) -> int:
     return 0
 
 
+def cmd_transfer(args) -> int:
+    """Native-MuJoCo transfer of a policy trained elsewhere (a GPU's bundle, here on the
+    CPU): the bundle's interface and policy, in the mode it was trained in."""
+    from limen.robot.policy import load_policy
+    from limen.safety.sandbox import Limits, Worker
+    from limen.task import load_task, worker_env
+
+    try:
+        policy = load_policy(args.policy)
+        if policy.interface_source is None:
+            raise ValueError(f"{args.policy} holds no interface.py: transfer needs the "
+                             "interface the policy was trained with")
+        task_name = args.task or policy.config.get("task")
+        if not task_name:
+            raise ValueError(f"{args.policy} names no task: pass --task")
+        trained = policy.config.get("observe")  # bundles before robot mode name none: sim
+        observe = args.observe or trained or "sim"
+        if trained and observe != trained:
+            raise ValueError(f"{args.policy} was trained in {trained} mode: its φ reads "
+                             f"what {trained} mode gives, so it cannot roll in {observe} mode")
+        task = load_task(task_name, observe)
+        if task.native is None:
+            raise ValueError(f"task {task.name} has no native simulator")
+        if args.episodes < 1:
+            raise ValueError("--episodes needs at least 1")
+    except (OSError, ValueError, KeyError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    text = policy.interface_source
+    with Worker(Limits(3600.0, 8192), env=worker_env(task)) as w:  # the interface is untrusted
+        out = w.run("limen.robot.transfer:transfer_job",
+                    {"task": task_name, "observation": text, "reward": text,
+                     "policy_dir": str(Path(args.policy).resolve()), "episodes": args.episodes,
+                     "observe": observe, "first_seed": args.first_seed})
+    if not out.ok:
+        print(f"error: the transfer rollouts failed ({out.kind}): {out.error}", file=sys.stderr)
+        return 3
+    result = {**out.value, "task": task_name, "policy": str(args.policy),
+              "mjx_success": policy.config.get("success")}
+    if args.json:
+        print(json.dumps(result), file=args.json_out, flush=True)
+    else:
+        from limen.robot import transfer
+
+        print(transfer.describe(result, result["mjx_success"]))
+    return 0
+
+
 def cmd_show(args) -> int:
     from rich.console import Console
 
@@ -549,6 +599,9 @@ def main(argv=None) -> int:
     e.add_argument("--fitness", default="final", choices=("final", "robust"),
                    help="final: success at the budget (the paper's); robust: the lower of "
                         "that and success at 2x the budget (run for archive entrants only)")
+    e.add_argument("--save-policies", action="store_true",
+                   help="keep each trained candidate's best-seed policy in OUT/policies/<id>/ "
+                        "(a bundle for the phi node and limen transfer)")
     e.add_argument("--max-mutator-failures", type=int, default=3,
                    help="stop after this many failed mutations in a row")
     g = _add_llm_flags(e)
@@ -615,6 +668,17 @@ def main(argv=None) -> int:
     _add_budget_flags(v)
     _add_observe_flag(v)
     v.set_defaults(fn=cmd_eval)
+
+    t = sub.add_parser("transfer", help="roll a saved policy bundle in native MuJoCo")
+    t.add_argument("policy", metavar="DIR",
+                   help="a bundle from limen eval --policy or limen evolve --save-policies")
+    t.add_argument("--episodes", type=int, default=100)
+    t.add_argument("--first-seed", type=int, default=0)
+    t.add_argument("--task", default=None, help="default: the task the bundle names")
+    t.add_argument("--json", action="store_true")
+    t.add_argument("--observe", default=None, choices=("sim", "robot"),
+                   help="for a bundle that does not say the mode it was trained in")
+    t.set_defaults(fn=cmd_transfer)
 
     s = sub.add_parser("show", help="summarise a run directory")
     s.add_argument("run")

@@ -28,7 +28,7 @@ def test_offline_evolution_of_reacher_from_the_cli_learns(tmp_path):
     out = tmp_path / "reacher"
     r = subprocess.run([sys.executable, "-m", "limen.cli", "evolve", "--task", "reacher-reach",
                         "--mutator", "offline", "--iterations", "1", "--seconds", "800",
-                        "--seed", str(REACHER_SEED), "--out", str(out)],
+                        "--seed", str(REACHER_SEED), "--out", str(out), "--save-policies"],
                        env={**os.environ, "PYTHONUNBUFFERED": "1"}, capture_output=True,
                        text=True, timeout=840)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
@@ -48,3 +48,12 @@ def test_offline_evolution_of_reacher_from_the_cli_learns(tmp_path):
     # learning happened: the edit succeeds where the plain default rarely does
     per_seed = (default["per_seed"], child["per_seed"])
     assert child["fitness"] >= REACHER_FLOOR and child["fitness"] > default["fitness"], per_seed
+    # --save-policies kept each candidate's best seed; one rolls out in native MuJoCo
+    assert sorted(p.name for p in (out / "policies").iterdir()) == ["c0000", "c0001"]
+    moved = subprocess.run([sys.executable, "-m", "limen.cli", "transfer",
+                            str(out / "policies" / "c0001"), "--episodes", "2", "--json"],
+                           capture_output=True, text=True, timeout=300)
+    assert moved.returncode == 0, moved.stderr[-2000:]
+    moved = json.loads(moved.stdout)
+    assert moved["task"] == "reacher-reach" and moved["observe"] == "sim"
+    assert moved["episodes"] == 2 and moved["mjx_success"] == max(child["per_seed"])

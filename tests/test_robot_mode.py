@@ -294,10 +294,14 @@ def test_a_transfer_compiles_its_programs_once_not_per_episode():
 
 
 def test_eval_transfer_rolls_the_policy_out_natively_in_robot_mode(tmp_path):
+    """limen eval --transfer, then limen transfer of the saved bundle (training on a GPU,
+    the transfer on another machine's CPU): the same episodes, in the bundle's mode."""
     iface = tmp_path / "robot_default.py"
     iface.write_text(reacher_reach.ROBOT_OBSERVATION + "\n\n" + reacher_reach.DEFAULT_REWARD)
+    bundle = tmp_path / "bundle"
     r = subprocess.run([sys.executable, "-m", "limen.cli", "eval", "--task", "reacher-reach",
                         "--observe", "robot", "--interface", str(iface), "--transfer", "3",
+                        "--policy", str(bundle),
                         "--full-steps", "1024", "--cascade-steps", "1024", "--num-envs", "16",
                         "--num-steps", "16", "--chunks", "1", "--seeds", "1",
                         "--eval-episodes", "4", "--json"],
@@ -307,6 +311,19 @@ def test_eval_transfer_rolls_the_policy_out_natively_in_robot_mode(tmp_path):
     moved = result["transfer"]
     assert moved["episodes"] == 3 and moved["observe"] == "robot", moved
     assert 0.0 <= moved["success"] <= 1.0 and moved["mean_steps"] == 100
+    again = subprocess.run([sys.executable, "-m", "limen.cli", "transfer", str(bundle),
+                            "--episodes", "3", "--json"],
+                           capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0, again.stdout[-2000:] + again.stderr[-2000:]
+    later = json.loads(again.stdout)
+    assert later["task"] == "reacher-reach" and later["observe"] == "robot", later
+    assert (later["success"], later["mean_steps"]) == (moved["success"], moved["mean_steps"])
+    assert later["mjx_success"] == max(result["per_seed"])
+    # the policy's φ reads the sensors: rolling it in sim mode is refused, saying why
+    sim = subprocess.run([sys.executable, "-m", "limen.cli", "transfer", str(bundle),
+                          "--episodes", "1", "--observe", "sim"],
+                         capture_output=True, text=True, timeout=600)
+    assert sim.returncode == 2 and "trained in robot mode" in sim.stderr, sim.stderr
 
 
 def test_check_task_checks_the_robot_default_and_every_sensor_feature():
