@@ -19,5 +19,6 @@ if ! command -v chromium >/dev/null && [ "$(id -u)" = 0 ]; then
 fi
 # Most tests hold one core (XLA compiles on one thread): one pytest process per core, up
 # to 4 (each test's workers take 1-2 GB), a whole file each so module fixtures build once.
+# The 15 slowest tests are listed at the end (where the ~20-minute budget goes).
 workers=${LIMEN_TEST_WORKERS:-$(( $(nproc) < 4 ? $(nproc) : 4 ))}
-exec .venv/bin/python -m pytest -q --timeout 900 -n "$workers" --dist loadfile "$@"
+exec .venv/bin/python -m pytest -q --timeout 900 -n "$workers" --dist loadfile --durations 15 "$@"
