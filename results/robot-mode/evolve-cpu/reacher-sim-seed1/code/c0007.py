@@ -1,0 +1,35 @@
+# candidate c0007
+
+# Written by LIMEN's offline mutator from the genome {"obs": ["joint_pos", "joint_vel", "target_pos", "last_action", "finger_pos", "to_target", "target_polar"], "reward": {"neg_dist": 10.0, "success": 0.5}}
+import jax
+import jax.numpy as jnp
+
+
+GAMMA = 0.99  # discount of potential terms
+
+
+def target_polar(info):
+    # the target's distance from the shoulder (/0.1 m) and its bearing (sin, cos)
+    x, y = info["target_pos"][0], info["target_pos"][1]
+    r = jnp.sqrt(x * x + y * y)
+    return jnp.stack([r / 0.1, y / jnp.maximum(r, 1e-6), x / jnp.maximum(r, 1e-6)])
+
+
+def get_observation(state):
+    parts = [
+        jnp.ravel(state.data.qpos),  # joint_pos
+        jnp.ravel(state.data.qvel),  # joint_vel
+        jnp.ravel(state.info["target_pos"]),  # target_pos
+        jnp.ravel(state.data.ctrl),  # last_action
+        jnp.ravel(state.info["finger_pos"] / 0.1),  # finger_pos
+        jnp.ravel(state.info["to_target"] / 0.1),  # to_target
+        jnp.ravel(target_polar(state.info)),  # target_polar
+    ]
+    return jnp.concatenate([jnp.asarray(p, jnp.float32) for p in parts])
+
+
+def compute_reward(state, action, next_state):
+    reward = jnp.float32(0.0)
+    reward = reward + 0.5 * (jnp.where(next_state.info["dist"] < SUCCESS_RADIUS, 1.0, 0.0))  # success
+    reward = reward + 10.0 * (-next_state.info["dist"])  # neg_dist
+    return jnp.asarray(reward, jnp.float32)
