@@ -428,6 +428,10 @@ def cmd_transfer(args) -> int:
         return 3
     result = {**out.value, "task": task_name, "policy": str(args.policy),
               "mjx_success": policy.config.get("success")}
+    # Recorded in the bundle: limen show and limen report put it beside the MJX success.
+    from limen.evolution.store import atomic_write
+
+    atomic_write(Path(args.policy) / "transfer.json", json.dumps(result, indent=1))
     if args.json:
         print(json.dumps(result), file=args.json_out, flush=True)
     else:
@@ -671,7 +675,9 @@ def main(argv=None) -> int:
 
     t = sub.add_parser("transfer", help="roll a saved policy bundle in native MuJoCo")
     t.add_argument("policy", metavar="DIR",
-                   help="a bundle from limen eval --policy or limen evolve --save-policies")
+                   help="a bundle from limen eval --policy or limen evolve --save-policies; "
+                        "the result is kept as DIR/transfer.json (a run's limen show and "
+                        "limen report show it beside the MJX success)")
     t.add_argument("--episodes", type=int, default=100)
     t.add_argument("--first-seed", type=int, default=0)
     t.add_argument("--task", default=None, help="default: the task the bundle names")

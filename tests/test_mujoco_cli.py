@@ -57,3 +57,14 @@ def test_offline_evolution_of_reacher_from_the_cli_learns(tmp_path):
     moved = json.loads(moved.stdout)
     assert moved["task"] == "reacher-reach" and moved["observe"] == "sim"
     assert moved["episodes"] == 2 and moved["mjx_success"] == max(child["per_seed"])
+    # kept in the bundle; show and report put it beside the candidate's MJX success
+    kept = json.loads((out / "policies" / "c0001" / "transfer.json").read_text())
+    assert kept["success"] == moved["success"] and kept["episodes"] == 2
+    show = subprocess.run([sys.executable, "-m", "limen.cli", "show", str(out)],
+                          capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "COLUMNS": "200"})
+    assert f"(native {moved['success']:.2f})" in show.stdout, show.stdout[-3000:]
+    from limen.report.page import build
+    page = build([out])
+    assert "Native MuJoCo transfer" in page, page[-2000:]
+    assert f"native MuJoCo {moved['success']:.3f} over 2 episodes (sim mode" in page  # the best

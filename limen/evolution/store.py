@@ -122,6 +122,13 @@ def load_run(path: str | Path) -> dict:
     if not store.exists():
         raise ValueError(f"no run at {path} (no run.json)")
     records = [r if "hacking" in r else annotate(r) for r in store.load()]
+    for r in records:  # limen transfer of a saved policy: its native success, beside MJX
+        moved = Path(path) / "policies" / str(r.get("id")) / "transfer.json"
+        if moved.is_file():
+            try:
+                r["transfer"] = json.loads(moved.read_text())
+            except ValueError:
+                pass  # a half-written file is no transfer
     archive = Archive()
     for r in records:
         if is_elite(r):

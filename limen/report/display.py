@@ -141,6 +141,8 @@ def candidates_table(records: list[dict]) -> Table:
             fit += f" (final {r['fitness_final']:.3f}, 2x {r['fitness_2x']:.3f})"
         if (r.get("hacking") or {}).get("collapsed"):
             fit += " [yellow]collapsed[/]"
+        if moved := r.get("transfer"):  # limen transfer of its saved policy
+            fit += f" (native {moved['success']:.2f})"
         note = r.get("note", "") if r.get("ok") else f"{r.get('note', '')} | {r.get('error', '')}"
         table.add_row(r["id"], r.get("parent") or "-", r.get("stage", "-"), fit, seeds,
                       str(r.get("obs_dim") or "-"), str(r.get("reward_nodes") or "-"),

@@ -109,6 +109,8 @@ def best_section(run: dict) -> str:
            f"{best['fitness']:.3f} (per seed {seeds}){robust}; observation dimension "
            f"{best.get('obs_dim')}, reward AST nodes {best.get('reward_nodes')}. "
            f"Note: {_e(best.get('note', ''))}</p>"]
+    if best.get("transfer"):
+        out.append(f"<p>Transfer of its best seed's policy: {_e(transfer_line(best))}.</p>")
     if best.get("curves"):
         out.append(_img(figures.learning_curves(best), f"{run['name']} learning curves"))
     if best.get("curves_2x"):  # --fitness robust: the same seeds trained twice as long
@@ -121,6 +123,30 @@ def best_section(run: dict) -> str:
                    f"(success {parent.get('fitness', 0):.3f})</h4>")
         out.append(diff_html(source(parent), source(best), parent["id"], best["id"]))
     return "\n".join(out)
+
+
+def transfer_line(record: dict) -> str:
+    """Native success of the best seed's policy against that seed's MJX success."""
+    moved = record["transfer"]
+    mjx = moved.get("mjx_success")
+    ratio = f", {moved['success'] / mjx:.2f} x its MJX success {mjx:.3f}" if mjx else ""
+    return (f"native MuJoCo {moved['success']:.3f} over {moved['episodes']} episodes "
+            f"({moved.get('observe', 'sim')} mode{ratio})")
+
+
+def transfer_section(run: dict) -> str:
+    """The candidates whose saved policy ``limen transfer`` rolled out; none: nothing."""
+    moved = [r for r in run["records"] if r.get("transfer")]
+    if not moved:
+        return ""
+    rows = [[_e(r["id"]), f"{r['fitness']:.3f}",
+             "-" if r["transfer"].get("mjx_success") is None
+             else f"{r['transfer']['mjx_success']:.3f}",
+             f"<b>{r['transfer']['success']:.3f}</b>", r["transfer"]["episodes"],
+             _e(r["transfer"].get("observe", "sim"))] for r in moved]
+    return "<h3>Native MuJoCo transfer</h3>" + _table(
+        ["candidate", "MJX success (mean of seeds)", "best seed's MJX", "native transfer",
+         "episodes", "mode"], rows)
 
 
 def run_section(run: dict) -> str:
@@ -141,6 +167,7 @@ def run_section(run: dict) -> str:
         "<h3>Time and cost per iteration</h3>", _img(figures.cost_and_time(recs),
                                                     f"{run['name']} cost and time"),
         "<h3>Hacking check</h3>", hacking_section(run),
+        transfer_section(run),
         "<h3>Best interface</h3>", best_section(run)])
 
 
