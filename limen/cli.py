@@ -351,6 +351,14 @@ def cmd_eval(args) -> int:
             result["transfer"] = transfer(task, Interface(text, reward),
                                           load_policy(result["policy"]), args.transfer)
     annotate(result)
+    moved = result.get("transfer")
+    if args.policy and moved and "success" in moved:  # kept with the bundle, as limen transfer does
+        from limen.evolution.store import atomic_write
+
+        best = max(result["per_seed"]) if result.get("per_seed") else None
+        atomic_write(Path(policy_dir) / "transfer.json", json.dumps(
+            {**moved, "task": task.name, "policy": str(args.policy), "mjx_success": best},
+            indent=1))
     if args.longer is not None and result["ok"]:
         read_at_budget(result, budget_1x, budget, cfg)
     if args.json:

@@ -311,11 +311,15 @@ def test_eval_transfer_rolls_the_policy_out_natively_in_robot_mode(tmp_path):
     moved = result["transfer"]
     assert moved["episodes"] == 3 and moved["observe"] == "robot", moved
     assert 0.0 <= moved["success"] <= 1.0 and moved["mean_steps"] == 100
+    kept = json.loads((bundle / "transfer.json").read_text())  # the bundle keeps its transfer
+    assert (kept["success"], kept["mjx_success"]) == (moved["success"], max(result["per_seed"]))
+    (bundle / "transfer.json").unlink()
     again = subprocess.run([sys.executable, "-m", "limen.cli", "transfer", str(bundle),
                             "--episodes", "3", "--json"],
                            capture_output=True, text=True, timeout=600)
     assert again.returncode == 0, again.stdout[-2000:] + again.stderr[-2000:]
     later = json.loads(again.stdout)
+    assert json.loads((bundle / "transfer.json").read_text())["success"] == later["success"]
     assert later["task"] == "reacher-reach" and later["observe"] == "robot", later
     assert (later["success"], later["mean_steps"]) == (moved["success"], moved["mean_steps"])
     assert later["mjx_success"] == max(result["per_seed"])
