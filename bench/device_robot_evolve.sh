@@ -59,22 +59,18 @@ echo "- $(date -u +%FT%TZ) ${gpu:-no GPU}: $(( $(date +%s) - start )) s, evolve 
 archive=$out/run-$task-robot.tgz
 # Policies of the best two candidates only (about 1 MB each; a call brings back 16 MiB):
 # their native transfer runs after the call, on any machine's CPU (limen transfer).
-keep=$("$py" - "$run" <<'EOF2'
+left_out=$("$py" - "$run" <<'EOF2'
 import json, sys
 from pathlib import Path
 run = Path(sys.argv[1])
 recs = [json.loads(l) for l in (run / "candidates.jsonl").read_text().splitlines() if l.strip()]
-recs = [r for r in recs if r.get("ok") and (run / "policies" / r["id"]).is_dir()]
-recs.sort(key=lambda r: -(r.get("fitness") or 0.0))
-print(" ".join(f"{run.name}/policies/{r['id']}" for r in recs[:2]))
+best = sorted((r for r in recs if r.get("ok")), key=lambda r: -(r.get("fitness") or 0.0))[:2]
+kept = {r["id"] for r in best}
+saved = sorted(p.name for p in (run / "policies").glob("*") if p.is_dir())
+print(" ".join(f"--exclude={run.name}/policies/{c}" for c in saved if c not in kept))
 EOF2
 )
-tar czf "$archive" --exclude=policies -C "$(dirname "$run")" "$(basename "$run")"
-if [ -n "$keep" ]; then
-  gunzip "$archive" && tar rf "${archive%.tgz}.tar" -C "$(dirname "$run")" $keep \
-    && gzip -c "${archive%.tgz}.tar" > "$archive" && rm "${archive%.tgz}.tar"
-  echo "with the policies of $keep" | tee -a "$log"
-fi
+tar czf "$archive" $left_out -C "$(dirname "$run")" "$(basename "$run")"
 echo "packed $(cat "$run/candidates.jsonl" 2>/dev/null | wc -l) candidates into $archive" \
   "($(stat -c %s "$archive") bytes)" | tee -a "$log"
 tail -25 "$out/show-$task-robot.txt"

@@ -353,12 +353,10 @@ def cmd_eval(args) -> int:
     annotate(result)
     moved = result.get("transfer")
     if args.policy and moved and "success" in moved:  # kept with the bundle, as limen transfer does
-        from limen.evolution.store import atomic_write
+        from limen.robot.transfer import keep
 
-        best = max(result["per_seed"]) if result.get("per_seed") else None
-        atomic_write(Path(policy_dir) / "transfer.json", json.dumps(
-            {**moved, "task": task.name, "policy": str(args.policy), "mjx_success": best},
-            indent=1))
+        keep(args.policy, moved, task.name,
+             max(result["per_seed"]) if result.get("per_seed") else None)
     if args.longer is not None and result["ok"]:
         read_at_budget(result, budget_1x, budget, cfg)
     if args.json:
@@ -434,17 +432,12 @@ def cmd_transfer(args) -> int:
     if not out.ok:
         print(f"error: the transfer rollouts failed ({out.kind}): {out.error}", file=sys.stderr)
         return 3
-    result = {**out.value, "task": task_name, "policy": str(args.policy),
-              "mjx_success": policy.config.get("success")}
-    # Recorded in the bundle: limen show and limen report put it beside the MJX success.
-    from limen.evolution.store import atomic_write
+    from limen.robot import transfer
 
-    atomic_write(Path(args.policy) / "transfer.json", json.dumps(result, indent=1))
+    result = transfer.keep(args.policy, out.value, task_name, policy.config.get("success"))
     if args.json:
         print(json.dumps(result), file=args.json_out, flush=True)
     else:
-        from limen.robot import transfer
-
         print(transfer.describe(result, result["mjx_success"]))
     return 0
 

@@ -67,4 +67,5 @@ def test_offline_evolution_of_reacher_from_the_cli_learns(tmp_path):
     from limen.report.page import build
     page = build([out])
     assert "Native MuJoCo transfer" in page, page[-2000:]
-    assert f"native MuJoCo {moved['success']:.3f} over 2 episodes (sim mode" in page  # the best
+    assert (f"transfer to native MuJoCo (sim mode): MJX {moved['mjx_success']:.3f}, native "
+            f"{moved['success']:.3f}") in page and "over 2 episodes" in page  # under the best

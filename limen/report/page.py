@@ -17,6 +17,7 @@ from limen.evolution.record import total_cost, trained_default
 from limen.report import figures
 from limen.training.hacking import describe
 from limen.evolution.store import load_run
+from limen.robot.transfer import describe as describe_transfer
 
 CHECK_FIGURES = """<script>
 window.addEventListener("load", () => {
@@ -110,7 +111,9 @@ def best_section(run: dict) -> str:
            f"{best.get('obs_dim')}, reward AST nodes {best.get('reward_nodes')}. "
            f"Note: {_e(best.get('note', ''))}</p>"]
     if best.get("transfer"):
-        out.append(f"<p>Transfer of its best seed's policy: {_e(transfer_line(best))}.</p>")
+        moved = best["transfer"]
+        line = describe_transfer(moved, moved.get("mjx_success"))
+        out.append(f"<p>Its best seed's policy: {_e(line)}.</p>")
     if best.get("curves"):
         out.append(_img(figures.learning_curves(best), f"{run['name']} learning curves"))
     if best.get("curves_2x"):  # --fitness robust: the same seeds trained twice as long
@@ -123,15 +126,6 @@ def best_section(run: dict) -> str:
                    f"(success {parent.get('fitness', 0):.3f})</h4>")
         out.append(diff_html(source(parent), source(best), parent["id"], best["id"]))
     return "\n".join(out)
-
-
-def transfer_line(record: dict) -> str:
-    """Native success of the best seed's policy against that seed's MJX success."""
-    moved = record["transfer"]
-    mjx = moved.get("mjx_success")
-    ratio = f", {moved['success'] / mjx:.2f} x its MJX success {mjx:.3f}" if mjx else ""
-    return (f"native MuJoCo {moved['success']:.3f} over {moved['episodes']} episodes "
-            f"({moved.get('observe', 'sim')} mode{ratio})")
 
 
 def transfer_section(run: dict) -> str:

@@ -60,6 +60,19 @@ def transfer_job(task: str, observation: str, reward: str, policy_dir: str, epis
                     first_seed)
 
 
+def keep(policy_dir, result: dict, task: str, mjx_success: float | None) -> dict:
+    """``result`` with what it was rolled from, written to ``policy_dir/transfer.json``:
+    the bundle keeps its transfer, and a run's ``limen show``/``report`` read it there."""
+    import json
+    from pathlib import Path
+
+    from limen.evolution.store import atomic_write
+
+    record = {**result, "task": task, "policy": str(policy_dir), "mjx_success": mjx_success}
+    atomic_write(Path(policy_dir) / "transfer.json", json.dumps(record, indent=1))
+    return record
+
+
 def describe(result: dict, mjx_success: float | None) -> str:
     """One line: transfer success beside the MJX success it came from."""
     mjx = f"MJX {mjx_success:.3f}, " if mjx_success is not None else ""

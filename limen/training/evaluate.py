@@ -292,7 +292,7 @@ def save_best_policy(directory, task: Task, interface: Interface, checked, runne
                     task.constants)
     config = {**asdict(cfg), "discrete": task.discrete, "task": task.name, "seed_index": best,
               "success": out["per_seed"][best] if out["per_seed"] else None,
-              "observe": getattr(task, "observe", "sim")}  # limen transfer reads it back
+              "observe": task.observe}  # limen transfer reads it back
     return save_policy(directory, params, obs_dim=checked.obs_dim,
                        action_dim=task.action_dim or task.num_actions, config=config,
                        obs_norm=stats, interface_source=text)
