@@ -90,9 +90,12 @@ if __name__ == "__main__":
 GOLDEN = __import__("pathlib").Path(__file__).parent / "fixtures" / "tasks_before_builder.npz"
 
 
-def differences(name: str, got: dict, rtol: float = 1e-5, atol: float = 1e-6) -> list[str]:
+def differences(name: str, got: dict, rtol: float = 1e-5, scale: float = 1e-4) -> list[str]:
     """Where ``got`` (a trace of task ``name``) leaves the fixture's: integers and flags
-    exactly, floats within ``rtol``/``atol`` (another CPU may round the last bits apart)."""
+    exactly, floats within ``rtol`` plus ``scale`` times the leaf's largest value. Another
+    CPU rounds the last bits apart and 20 float32 physics steps grow that: on an AMD EPYC
+    (no AVX-512) go1-push's qacc, qvel and gyro differed by up to 2.4e-5 of their largest
+    value; a changed formula moves a leaf by far more."""
     golden = np.load(GOLDEN)
     want = {k.split(":", 1)[1]: golden[k] for k in golden.files if k.startswith(name + ":")}
     assert want, f"no trace of {name} in {GOLDEN.name}"
@@ -103,6 +106,7 @@ def differences(name: str, got: dict, rtol: float = 1e-5, atol: float = 1e-6) ->
         if a.shape != b.shape or a.dtype != b.dtype:
             out.append(f"{k}: {b.dtype}{b.shape}, was {a.dtype}{a.shape}")
         elif a.dtype.kind == "f":
+            atol = max(1e-6, scale * float(np.nanmax(np.abs(a), initial=0.0)))
             if not np.allclose(b, a, rtol=rtol, atol=atol, equal_nan=True):
                 out.append(f"{k}: max abs difference {np.nanmax(np.abs(b - a)):.3g}")
         elif not np.array_equal(a, b):

@@ -294,4 +294,8 @@ def test_the_builder_steps_the_task_as_the_task_before_it(which, request):
 
     task, step = request.getfixturevalue(which), request.getfixturevalue(f"{which}_step")
     name = task.name
-    assert task_trace.differences(name, task_trace.trace(task, step)) == []
+    got = task_trace.trace(task, step)
+    assert task_trace.differences(name, got) == []
+    # The tolerance allows another CPU's rounding, not a 0.1 % change of the velocities.
+    moved = {**got, "step/data.qvel": got["step/data.qvel"] * 1.001}
+    assert [d.split(":")[0] for d in task_trace.differences(name, moved)] == ["step/data.qvel"]
