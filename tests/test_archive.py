@@ -50,6 +50,17 @@ def test_sample_is_a_tournament_and_deterministic():
     assert set(picks) >= {"c0000", "c0003"}
 
 
+def test_elites_that_never_succeeded_are_parents_only_while_none_has():
+    a = Archive()
+    a.add(elite(2, 0.0, 48, 109))  # stopped at the cascade
+    assert a.sample(random.Random(0))["id"] == "c0002"  # nothing better yet
+    a.add(elite(0, 0.3, 48, 56))
+    a.add(elite(7, 0.0, 48, 168))
+    assert {a.sample(random.Random(s))["id"] for s in range(200)} == {"c0000"}
+    a.add(elite(8, 0.1, 100, 56))
+    assert {a.sample(random.Random(s))["id"] for s in range(200)} == {"c0000", "c0008"}
+
+
 def test_top_and_diverse():
     a = Archive()
     for i, (fit, dim) in enumerate([(0.9, 10), (0.1, 20), (0.2, 40), (0.3, 70)]):

@@ -83,3 +83,38 @@ def test_killed_parallel_driver_resumes_without_evaluating_anything_twice(tmp_pa
     ids = [r["id"] for r in after]
     assert sorted(ids) == [f"c{i:04d}" for i in range(6)]  # each evaluated exactly once
     assert {r["worker"]["slot"] for r in after[len(before):] if r.get("worker")} <= {0, 1}
+
+
+def test_while_the_default_trains_zero_elites_are_not_parents(tmp_path):
+    """Three workers start the default and two children at once; a child stopped at the
+    cascade (success 0) must not become every later candidate's parent before the default
+    is told."""
+    evo = Evolution(Settings(task="gridworld-easy"), RunStore(tmp_path / "run"), worker=object())
+    zero = {"id": "c0002", "iteration": 2, "fitness": 0.0, "obs_dim": 48, "reward_nodes": 109}
+    evo.archive.add(zero)
+    evo.records.append(zero)
+    assert evo.context(3).parent["id"] == "c0000"
+    assert evo.context(3).parent["observation"] == evo.task.default_observation
+    evo.records.append({"id": "c0000", "iteration": 0, "ok": False})  # told, and it failed
+    assert evo.context(4).parent["id"] == "c0002"  # nothing better is coming
+
+
+def test_progress_names_the_candidate_each_result_is_for():
+    """Parallel results arrive out of order: each result line says whose it is."""
+    from io import StringIO
+
+    from rich.console import Console
+
+    from limen.report.display import Progress
+    out = StringIO()
+    show = Progress(4, Console(file=out, width=200))
+    for i in (1, 2):
+        show("start", id=f"c000{i}", iteration=i, parent="c0000", note=f"mutation {i}")
+    stats = {"elites": 1}
+    show("done", record={"id": "c0001", "ok": True, "fitness": 0.5, "per_seed": [0.5],
+                         "stage": "full", "obs_dim": 4, "reward_nodes": 9, "seconds": 3},
+         status="new", best={"fitness": 0.5}, stats=stats)
+    show("done", record={"id": "c0002", "ok": False, "stage": "check", "error": "boom"},
+         status="failed", best={"fitness": 0.5}, stats=stats)
+    lines = out.getvalue().splitlines()
+    assert "-> c0001 success 0.500" in lines[2] and "-> c0002 failed at check: boom" in lines[4]

@@ -63,11 +63,17 @@ class Archive:
     def top(self, k: int) -> list[dict]:
         return sorted(self.elites(), key=lambda e: -e["fitness"])[:k]
 
+    def best_fitness(self) -> float | None:
+        return max((e["fitness"] for e in self.elites()), default=None)
+
     def sample(self, rng: random.Random) -> dict:
-        """A parent: the better of two elites drawn uniformly (binary tournament)."""
+        """A parent: the better of two elites drawn uniformly (binary tournament), among
+        those that succeeded at all while any has: a 0.000 elite (stopped at the cascade)
+        says nothing about which way to go, and a draw of it twice would waste a candidate."""
         elites = sorted(self.elites(), key=lambda e: e["id"])
         if not elites:
             raise ValueError("the archive is empty")
+        elites = [e for e in elites if e["fitness"] > 0] or elites
         a, b = rng.choice(elites), rng.choice(elites)
         return a if a["fitness"] >= b["fitness"] else b
 

@@ -487,10 +487,13 @@ class Evolution:
         """What the mutator sees at ``iteration``: a parent, elites, recent failures, and
         the iteration's own random stream (the same on every resume)."""
         rng = random.Random(f"{self.s.seed}:{iteration}")
-        if self.archive.cells:
+        default = next((r for r in self.records if r["iteration"] == 0), None)
+        # Parallel workers: while the default still trains, elites that all scored 0 are
+        # no better parents than it (go1-push robot mode, 2026-12-22: c0003 came from c0002).
+        if self.archive.cells and (self.archive.best_fitness() > 0 or default is not None):
             parent = self.archive.sample(rng)
         else:  # nothing trained yet (or everything failed): mutate the default
-            parent = next((r for r in self.records if r["iteration"] == 0), self.default_record())
+            parent = default or self.default_record()
         top = self.archive.top(self.s.top_k)
         diverse = self.archive.diverse(rng, self.s.diverse_n, exclude=[e["id"] for e in top])
         failures = [r for r in self.records if not r.get("ok")][-self.s.failures_n:]

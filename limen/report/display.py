@@ -69,16 +69,16 @@ class Progress:
         elif kind == "stop":
             self.console.print(f"[yellow]{d['reason']}[/]")
         elif kind == "done":
-            r = d["record"]
+            r = d["record"]  # named: parallel workers finish out of order
             self.cost += cost(r)
             self.best = d["best"]["fitness"] if d.get("best") else self.best
             if r.get("ok"):
                 seeds = " ".join(f"{s:.2f}" for s in r.get("per_seed", []))
-                msg = (f"  -> success {r['fitness']:.3f} [{seeds}] at {r['stage']}, "
+                msg = (f"  -> {r['id']} success {r['fitness']:.3f} [{seeds}] at {r['stage']}, "
                        f"obs {r['obs_dim']}, R nodes {r['reward_nodes']}, {d['status']}, "
                        f"{r.get('seconds', 0):.0f}s")
             else:
-                msg = f"  -> [red]failed at {r['stage']}[/]: {r.get('error')}"
+                msg = f"  -> {r['id']} [red]failed at {r['stage']}[/]: {r.get('error')}"
             self.console.print(msg, highlight=False)
             self.console.print(f"     best so far {_fmt(self.best)}, archive "
                                f"{d['stats']['elites']} cells, elapsed "
