@@ -29,14 +29,24 @@ def raw_from_state(state) -> dict:
 def add_raw_hooks(task: Task, height: int, width: int) -> None:
     """The ROS bridge's hooks: rebuild a State from raw fields, and decide success from
     a recorded trajectory by re-checking the goal with the task's own step."""
-    template = task.reset(jax.random.key(0))  # key, goal and rule encodings, carry
+    made = []
+
+    def template():
+        """A reset state (key, goal and rule encodings, carry), made on first use: an
+        eager xminigrid reset costs every process that loads the task about 1.5 s, and
+        most (workers, CLI calls) never rebuild a State from raw fields."""
+        if not made:
+            with jax.ensure_compile_time_eval():  # concrete even if first asked in a trace
+                made.append(task.reset(jax.random.key(0)))
+        return made[0]
 
     def state_from_raw(raw: dict):
-        agent = template.agent.replace(
+        template_ = template()
+        agent = template_.agent.replace(
             position=jnp.asarray(raw["position"], jnp.int32).reshape(2),
             direction=jnp.asarray(raw["direction"], jnp.int32).reshape(()),
             pocket=jnp.asarray(raw["pocket"], jnp.uint8).reshape(2))
-        return template.replace(grid=jnp.asarray(raw["grid"], jnp.uint8).reshape(height, width, 2),
+        return template_.replace(grid=jnp.asarray(raw["grid"], jnp.uint8).reshape(height, width, 2),
                                 agent=agent,
                                 step_num=jnp.asarray(raw["step_num"], jnp.int32).reshape(()))
 
