@@ -6,6 +6,8 @@ goal with the task's own step.
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -29,26 +31,23 @@ def raw_from_state(state) -> dict:
 def add_raw_hooks(task: Task, height: int, width: int) -> None:
     """The ROS bridge's hooks: rebuild a State from raw fields, and decide success from
     a recorded trajectory by re-checking the goal with the task's own step."""
-    made = []
-
+    @functools.cache
     def template():
         """A reset state (key, goal and rule encodings, carry), made on first use: an
         eager xminigrid reset costs every process that loads the task about 1.5 s, and
         most (workers, CLI calls) never rebuild a State from raw fields."""
-        if not made:
-            with jax.ensure_compile_time_eval():  # concrete even if first asked in a trace
-                made.append(task.reset(jax.random.key(0)))
-        return made[0]
+        with jax.ensure_compile_time_eval():  # concrete even if first asked in a trace
+            return task.reset(jax.random.key(0))
 
     def state_from_raw(raw: dict):
-        template_ = template()
-        agent = template_.agent.replace(
+        base = template()
+        agent = base.agent.replace(
             position=jnp.asarray(raw["position"], jnp.int32).reshape(2),
             direction=jnp.asarray(raw["direction"], jnp.int32).reshape(()),
             pocket=jnp.asarray(raw["pocket"], jnp.uint8).reshape(2))
-        return template_.replace(grid=jnp.asarray(raw["grid"], jnp.uint8).reshape(height, width, 2),
-                                agent=agent,
-                                step_num=jnp.asarray(raw["step_num"], jnp.int32).reshape(()))
+        return base.replace(grid=jnp.asarray(raw["grid"], jnp.uint8).reshape(height, width, 2),
+                            agent=agent,
+                            step_num=jnp.asarray(raw["step_num"], jnp.int32).reshape(()))
 
     @jax.jit
     def _met(grid, position, direction, pocket, step_num, action):

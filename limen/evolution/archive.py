@@ -90,7 +90,7 @@ class Archive:
             "elites": len(fits),
             "cells": total,
             "coverage": len(fits) / total,
-            "best": max(fits) if fits else None,
+            "best": self.best_fitness(),
             "mean": sum(fits) / len(fits) if fits else None,
             "qd_score": sum(fits),
         }

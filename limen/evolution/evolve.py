@@ -498,8 +498,7 @@ class Evolution:
         diverse = self.archive.diverse(rng, self.s.diverse_n, exclude=[e["id"] for e in top])
         failures = [r for r in self.records if not r.get("ok")][-self.s.failures_n:]
         if self.s.iid:  # the same prompt every time: the default, nothing learned
-            parent = next((r for r in self.records if r["iteration"] == 0),
-                          self.default_record())
+            parent = default or self.default_record()
             top, diverse, failures = [], [], []
         return MutationContext(self.task, parent, top, diverse, failures, rng, iteration,
                                self.s.evolve, self.s.iid)
