@@ -123,7 +123,7 @@ class Ablation:
         budget = self.retrain_budget()
         # its job in the run, on fresh seeds at the full budget: no policy kept, no 2x
         job = {**evo.job(best), "budget": budget, "seed": seed, "policy_dir": None,
-               "longer": None}
+               "longer": None, "checkpoint_dir": None}
         trainer = worker or evo.new_worker()
         try:
             result = run_job(trainer, job,

@@ -240,10 +240,11 @@ class DistributedEvolution:
         return {job: candidate.record for job, candidate in self.out.items()}
 
     def _payload(self, cid: str, job: dict, kind: str = "evaluate") -> dict:
-        """A sim's job: ``evaluate_job``'s arguments but the policy folder (a path on this
-        machine; a sim keeps a policy only for a rollout), the limits, the run directory."""
+        """A sim's job: ``evaluate_job``'s arguments but the policy and checkpoint folders
+        (paths on this machine; a sim keeps a policy only for a rollout), the limits, the
+        run directory."""
         s = self.evo.s
-        args = {k: v for k, v in job.items() if k != "policy_dir"}
+        args = {k: v for k, v in job.items() if k not in ("policy_dir", "checkpoint_dir")}
         return {"kind": kind, "id": cid, **args, "seconds": s.seconds,
                 "memory_mb": s.memory_mb, "run_dir": str(self.evo.store.root.resolve())}
 

@@ -97,10 +97,11 @@ ROBUST_FACTOR = 2  # --fitness robust trains an archive entrant this many times 
 
 def evaluate_job(task: str, observation: str, reward: str, budget: dict, ppo: dict, seed: int,
                  progress=None, policy_dir: str | None = None, longer: dict | None = None,
-                 observe: str = "sim") -> dict:
+                 observe: str = "sim", checkpoint_dir: str | None = None) -> dict:
     """What the sandboxed worker runs for one candidate. ``longer`` (--fitness robust):
     ``factor``, the archive as plain data and ``seconds`` (``Evolution.job``); ``observe``
-    the run's observe mode (limen/robot/mode.py)."""
+    the run's observe mode (limen/robot/mode.py); ``checkpoint_dir`` where its training
+    is saved chunk by chunk, and taken up from after a stop (pending/<id>.train/)."""
     from limen.training import cpu_linalg
     from limen.training.evaluate import evaluate_interface
     from limen.training.config import config_for
@@ -111,7 +112,8 @@ def evaluate_job(task: str, observation: str, reward: str, budget: dict, ppo: di
     b = t.budget._replace(**budget)
     return evaluate_interface(t, Interface(observation, reward), b, cfg, seed=seed,
                               progress=progress, policy_dir=policy_dir,
-                              go_on=longer and _go_on(b, cfg, **longer))
+                              go_on=longer and _go_on(b, cfg, **longer),
+                              checkpoint_dir=checkpoint_dir)
 
 
 def _go_on(budget, cfg, factor: float, obs_edges: list, reward_edges: list, cells: list,
@@ -326,6 +328,7 @@ class Evolution:
         policies = self.store.root / "policies" / record["id"]
         return {**self._job_at(record, self.s.budget),
                 "policy_dir": str(policies) if self.s.save_policies else None,
+                "checkpoint_dir": str(self.store.checkpoint_dir(record["id"])),
                 "longer": self._longer() if self.s.fitness == "robust" else None}
 
     def _job_at(self, record: dict, budget: dict) -> dict:

@@ -8,6 +8,8 @@
     pending/<id>.json   a proposed candidate not finished yet, and (--fitness robust) its
                         1x result while its 2x trains: a resumed run takes it up, neither
                         asking the mutator again (an LLM call paid for) nor training it again
+    pending/<id>.train/ its training's latest checkpoint (limen/training/checkpoint.py): a
+                        resumed run goes on from the chunk it had reached
 
 A line is the unit of durability: a process killed mid-write leaves at most one
 torn last line, which :meth:`RunStore.load` drops (and truncates) on resume.
@@ -17,6 +19,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 from pathlib import Path
 
 
@@ -107,8 +110,13 @@ class RunStore:
         except (FileNotFoundError, json.JSONDecodeError):
             return None
 
+    def checkpoint_dir(self, cid: str) -> Path:
+        """Where ``cid``'s training keeps its checkpoint until it is finished."""
+        return self.root / "pending" / f"{cid}.train"
+
     def clear_pending(self, cid: str) -> None:
         (self.root / "pending" / f"{cid}.json").unlink(missing_ok=True)
+        shutil.rmtree(self.checkpoint_dir(cid), ignore_errors=True)
 
 
 def load_run(path: str | Path) -> dict:

@@ -77,6 +77,9 @@ class Progress:
                 msg = (f"  -> {r['id']} success {r['fitness']:.3f} [{seeds}] at {r['stage']}, "
                        f"obs {r['obs_dim']}, R nodes {r['reward_nodes']}, {d['status']}, "
                        f"{r.get('seconds', 0):.0f}s")
+                if r.get("resumed"):  # the rest of a training a stopped run had begun
+                    at = r["resumed"]
+                    msg += f", went on from chunk {at['chunk']}/{at['chunks']}"
             else:
                 msg = f"  -> {r['id']} [red]failed at {r['stage']}[/]: {r.get('error')}"
             self.console.print(msg, highlight=False)

@@ -9,12 +9,14 @@ from __future__ import annotations
 
 import time
 import traceback
+from dataclasses import asdict
 from concurrent.futures import ThreadPoolExecutor
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from limen.training import checkpoint
 from limen.training.config import PPOConfig, config_for
 from limen.training.plan import prefix_checkpoint
 from limen.training.trainer import compile_trainer, make_trainer
@@ -105,7 +107,7 @@ def passes_cascade(point: dict, budget: Budget) -> bool:
 
 def evaluate_interface(task: Task, interface: Interface, budget: Budget | None = None,
                        cfg: PPOConfig | None = None, seed: int = 0, progress=None,
-                       policy_dir=None, go_on=None) -> dict:
+                       policy_dir=None, go_on=None, checkpoint_dir=None) -> dict:
     """Check, then train all seeds through the cascade and, if it passes, the full budget.
 
     Returns a JSON-ready dict. A rejected or failed candidate is a result with
@@ -122,6 +124,9 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
     a longer training on the same seeds) while the whole job stays within ``seconds``;
     ``out["continued"]`` tells it (:func:`continue_training`). Before going on it tells
     ``progress(stage="trained", result=out)``: a job stopped while it goes on keeps its 1x.
+    ``checkpoint_dir``: the learner is saved there after every chunk that goes on
+    (:mod:`limen.training.checkpoint`), and a checkpoint of this same training found there
+    is taken up: its chunks are not trained again, and ``out["resumed"]`` says from where.
     """
     budget = budget or task.budget
     cfg = cfg or config_for(task)
@@ -169,9 +174,13 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
     stage = "cascade"
     try:
         out["timings"]["compile_s"] = compile_s
-        run_t0 = time.perf_counter()
-        per_seed = np.zeros(budget.seeds)
-        for chunk in range(trainer.chunks):
+        tag = checkpoint.fingerprint(task.name, task.observe, interface.observation,
+                                     interface.reward, budget._asdict(), asdict(cfg), seed)
+        start, runner, done_s = _take_up(checkpoint_dir, tag, runner, trainer.chunks, out)
+        run_t0 = time.perf_counter() - done_s
+        per_seed = (np.asarray(out["curves"][-1]["eval_success"]) if start
+                    else np.zeros(budget.seeds))
+        for chunk in range(start, trainer.chunks):
             stage = "cascade" if chunk < trainer.cascade_chunks else "full"
             runner, m = _chunk(advance, runner, trainer.steps_per_chunk, chunk, trainer.chunks,
                                stage, say, run_t0)
@@ -182,6 +191,9 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
                     out.update(stage="cascade", ok=True, fitness=float(per_seed.mean()),
                                per_seed=per_seed.tolist(), passed_cascade=False)
                     break
+            if checkpoint_dir is not None:
+                checkpoint.save(checkpoint_dir, tag, runner, chunk + 1, out["curves"],
+                                time.perf_counter() - run_t0)
         else:
             out.update(stage="full", ok=True, fitness=float(per_seed.mean()),
                        per_seed=per_seed.tolist(), passed_cascade=True)
@@ -209,6 +221,32 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
                                              out["timings"]["run_s"] / len(out["curves"]))
         out["timings"]["total_s"] = time.perf_counter() - t0
     return out
+
+
+def _take_up(directory, tag: str, runner, chunks: int, out: dict):
+    """``(chunks done, runner, seconds trained)`` from the checkpoint in ``directory`` of
+    the training ``tag``, its curve put in ``out``; ``(0, runner, 0.0)`` where there is
+    none to take up (a note says why, where one was there but not used)."""
+    if directory is None:
+        return 0, runner, 0.0
+    saved, why = checkpoint.load(directory, tag)
+    if saved is not None and not 0 < saved.chunk <= chunks:
+        saved, why = None, f"it is at chunk {saved.chunk} of {chunks}"
+    if saved is not None:
+        try:
+            runner = checkpoint.restore(runner, saved.arrays)
+        except ValueError as e:
+            saved, why = None, str(e)
+    if saved is None:
+        if why:
+            out["notes"].append(f"checkpoint not taken up: {why}; trained from the start")
+        return 0, runner, 0.0
+    out["curves"] = saved.curves
+    out["resumed"] = {"chunk": saved.chunk, "chunks": chunks, "run_s": saved.run_s}
+    out["notes"].append(f"training taken up at chunk {saved.chunk} of {chunks} from its "
+                        "checkpoint: the learner as saved, every environment on a fresh "
+                        "episode")
+    return saved.chunk, runner, saved.run_s
 
 
 def _chunk(advance, runner, steps_per_chunk: int, chunk: int, chunks: int, stage: str, say,
@@ -277,8 +315,6 @@ def read_at_budget(result: dict, shorter: Budget, longer: Budget, cfg: PPOConfig
 def save_best_policy(directory, task: Task, interface: Interface, checked, runner, out: dict,
                      cfg: PPOConfig):
     """Save the parameters of the seed with the best final success, and the interface."""
-    from dataclasses import asdict
-
     from limen.robot.policy import save_policy
     from limen.safety.program import exported
 
