@@ -3,11 +3,12 @@
 # task's sensors) that grows over calls: `limen evolve --task go1-push --observe robot
 # --mutator offline` into RUN (default results/runs/go1-push-robot), resumed when RUN
 # already holds a run, stopped by SIGINT SECONDS-60 s after it starts (finished candidates
-# are kept; the one in training trains again next call, from pending/), then RUN packed
-# into ONE file, OUTDIR/run-go1-push-robot.tgz (a call brings back at most 8 files).
+# are kept; those in training go on next call from their last chunk, pending/<id>.train/),
+# then RUN packed into OUTDIR/run-go1-push-robot.tgz and the trainings in flight into
+# OUTDIR/ckpt-<id>.tgz (a call brings back at most 8 files).
 # From .mjdev/ on the device (bench/make_device_bundle.sh copies results/runs/, so a
 # partial run copied back into results/runs/go1-push-robot/ here travels with the bundle;
-# carry ".mjdev"):
+# RUNS=go1-push-robot copies only it, leaving room for its checkpoints; carry ".mjdev"):
 #   cd .mjdev && . bench/device_setup.sh && bash bench/device_robot_evolve.sh $OUT 540
 #
 #   bash bench/device_robot_evolve.sh OUTDIR SECONDS [ITERATIONS] [limen evolve args...]
@@ -70,8 +71,28 @@ saved = sorted(p.name for p in (run / "policies").glob("*") if p.is_dir())
 print(" ".join(f"--exclude={run.name}/policies/{c}" for c in saved if c not in kept))
 EOF2
 )
-tar czf "$archive" $left_out -C "$(dirname "$run")" "$(basename "$run")"
+tar czf "$archive" $left_out --exclude='*.train' -C "$(dirname "$run")" "$(basename "$run")"
 echo "packed $(cat "$run/candidates.jsonl" 2>/dev/null | wc -l) candidates into $archive" \
   "($(stat -c %s "$archive") bytes)" | tee -a "$log"
+# The trainings stopped mid-way (pending/<id>.train/, about 14 MB each on go1-push),
+# furthest first, one file each, while they stay under CKPT_MB in all (the next call
+# carries them back: 64 MiB for the whole tree). Unpack each here as the run:
+#   tar xzf ckpt-<id>.tgz -C results/runs
+chunk_of() { grep -o '"chunk": [0-9]*' "$1" | head -1 | tr -dc 0-9; }
+budget=$(( ${CKPT_MB:-30} * 1024 * 1024 )); used=0
+metas=$(for m in "$run"/pending/*.train/meta.json; do
+          [ -f "$m" ] && echo "$(chunk_of "$m") $m"; done | sort -rn | cut -d' ' -f2)
+for meta in $metas; do
+  d=$(dirname "$meta"); id=$(basename "$d" .train)
+  size=$(du -sb --exclude='.*.tmp' "$d" | cut -f1)
+  if [ $(( used + size )) -gt "$budget" ]; then
+    echo "left out $id's checkpoint ($size bytes): over CKPT_MB" | tee -a "$log"; continue
+  fi
+  used=$(( used + size ))
+  tar czf "$out/ckpt-$id.tgz" --exclude='.*.tmp' -C "$(dirname "$run")" \
+    "$(basename "$run")/pending/$id.train"
+  echo "packed $id's training at chunk $(chunk_of "$meta") into $out/ckpt-$id.tgz" \
+    | tee -a "$log"
+done
 tail -25 "$out/show-$task-robot.txt"
 case $rc in 0|124|130) exit 0 ;; *) exit "$rc" ;; esac  # a time limit is a normal end

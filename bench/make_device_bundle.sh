@@ -10,7 +10,17 @@ out=.mjdev
 py=${PYTHON:-python3}
 rm -rf "$out" && mkdir -p "$out/whl" "$out/assets/menagerie" "$out/assets/playground"
 cp -r limen tasks bench "$out/"
-mkdir -p "$out/results" && cp -r results/runs results/robot-mode "$out/results/"  # not the other results
+mkdir -p "$out/results"
+if [ -n "${RUNS:-}" ]; then
+  # RUNS="go1-push-robot ...": only these runs, without their kept policies (the device
+  # only adds to a run), so the checkpoints of stopped trainings fit the 64 MiB carry
+  mkdir -p "$out/results/runs"
+  for r in $RUNS; do
+    cp -r "results/runs/$r" "$out/results/runs/" && rm -rf "$out/results/runs/$r/policies"
+  done
+else
+  cp -r results/runs results/robot-mode "$out/results/"  # not the other results
+fi
 # py3.12 wheels for the device (the carry limit is 64 MiB in all)
 $py -m pip download -q --no-deps --python-version 3.12 --only-binary=:all: \
   --platform manylinux_2_28_x86_64 -d "$out/whl" mujoco==4.0.1 mujoco-core==4.0.1 \
