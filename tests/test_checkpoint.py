@@ -44,8 +44,8 @@ def test_a_stopped_training_goes_on_from_its_last_chunk(easy, tmp_path):
     stopped = evaluate_interface(task, interface, budget, checkpoint_dir=ckpt,
                                  progress=stop_after(2, heard))
     assert not stopped["ok"] and "Stop" in stopped["error"] and heard == [1, 2, 3]
-    meta = json.loads((ckpt / "meta.json").read_text())
-    assert meta["chunk"] == 2 and len(meta["curves"]) == 2
+    meta_at_2 = json.loads((ckpt / "meta.json").read_text())
+    assert meta_at_2["chunk"] == 2 and len(meta_at_2["curves"]) == 2
     assert [p.name for p in ckpt.glob("*.npz")] == ["learner-0002.npz"]  # the last one only
 
     heard = []
@@ -59,6 +59,9 @@ def test_a_stopped_training_goes_on_from_its_last_chunk(easy, tmp_path):
     assert [c["steps"] for c in resumed["curves"]] == [per_chunk * i for i in (1, 2, 3, 4)]
     assert any("taken up at chunk 2 of 4" in n for n in resumed["notes"])
     assert json.loads((ckpt / "meta.json").read_text())["chunk"] == 4
+    # the timings are this job's; the seconds trained before the stop are in resumed
+    assert resumed["timings"]["run_s"] < resumed["timings"]["total_s"]
+    assert resumed["resumed"]["run_s"] == meta_at_2["run_s"] > 0
 
 
 def test_a_checkpoint_of_another_training_is_not_taken_up(easy, tmp_path):

@@ -177,7 +177,8 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
         tag = checkpoint.fingerprint(task.name, task.observe, interface.observation,
                                      interface.reward, budget._asdict(), asdict(cfg), seed)
         start, runner, done_s = _take_up(checkpoint_dir, tag, runner, trainer.chunks, out)
-        run_t0 = time.perf_counter() - done_s
+        job_t0 = time.perf_counter()
+        run_t0 = job_t0 - done_s  # the curve's seconds of training go on from the checkpoint's
         per_seed = (np.asarray(out["curves"][-1]["eval_success"]) if start
                     else np.zeros(budget.seeds))
         for chunk in range(start, trainer.chunks):
@@ -197,7 +198,7 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
         else:
             out.update(stage="full", ok=True, fitness=float(per_seed.mean()),
                        per_seed=per_seed.tolist(), passed_cascade=True)
-        out["timings"]["run_s"] = time.perf_counter() - run_t0
+        out["timings"]["run_s"] = time.perf_counter() - job_t0  # this job's (resumed: the rest)
         out["steps_per_seed"] = out["curves"][-1]["steps"]
     except Exception as e:  # a candidate that breaks training is a result, not a crash
         out.update(ok=False, stage=stage, error=f"{type(e).__name__}: {e}", failure="error",
@@ -218,7 +219,8 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
         out["continued"] = continue_training(advance, runner, trainer.steps_per_chunk,
                                              len(out["curves"]), go_on[0], say,
                                              t0 + go_on[2] - time.perf_counter(),
-                                             out["timings"]["run_s"] / len(out["curves"]))
+                                             out["timings"]["run_s"] / max(1, len(out["curves"])
+                                                 - out.get("resumed", {}).get("chunk", 0)))
         out["timings"]["total_s"] = time.perf_counter() - t0
     return out
 
