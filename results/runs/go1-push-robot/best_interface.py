@@ -1,37 +1,51 @@
 # Interface discovered by LIMEN for task go1-push
-# candidate c0000 (iteration 0), success 0.307 (per seed: 0.172, 0.109, 0.641)
-# observation dimension 48, reward AST nodes 56
+# candidate c0009 (iteration 9), success 0.365 (per seed: 0.531, 0.250, 0.312)
+# observation dimension 48, reward AST nodes 76
 # Score it again: limen eval --task go1-push --interface THIS_FILE
 
 import jax.numpy as jnp
 
 # Task constants this interface uses (from the task file)
 DEFAULT_POSE = jnp.array([0.10000000149011612, 0.8999999761581421, -1.7999999523162842, -0.10000000149011612, 0.8999999761581421, -1.7999999523162842, 0.10000000149011612, 0.8999999761581421, -1.7999999523162842, -0.10000000149011612, 0.8999999761581421, -1.7999999523162842])
+PUSH_INTERVAL = 75
 SUCCESS_DIST = 0.1
 
-# ---- observation program ----
+# Written by LIMEN's offline mutator from the genome {"obs": ["body_vel", "gyro", "gravity", "joint_offset", "joint_vel", "last_act", "odom_xy", "heading"], "reward": {"success": 0.25}}
+import jax
 import jax.numpy as jnp
+
+
+GAMMA = 0.97  # discount of potential terms
+
+
+def body_xy(info):
+    # the offset from the origin in the body's heading frame (forward, left)
+    c, s = jnp.cos(info["heading"]), jnp.sin(info["heading"])
+    x, y = info["pos_xy"][0], info["pos_xy"][1]
+    return jnp.stack([c * x + s * y, -s * x + c * y])
+
+
+def push_phase(info):
+    # where the step is in the push cycle (a push starts at phase 0)
+    angle = 2.0 * jnp.pi * (info["step_count"] % PUSH_INTERVAL) / PUSH_INTERVAL
+    return jnp.stack([jnp.sin(angle), jnp.cos(angle)])
 
 
 def get_observation(state):
-    s = state.sensors
-    return jnp.concatenate([
-        s["body_vel"],
-        s["gyro"],
-        s["gravity"],
-        s["joint_pos"] - DEFAULT_POSE,
-        s["joint_vel"],
-        s["last_act"],
-        s["odom_xy"],
-        jnp.reshape(s["heading"], (1,)),
-    ])
-
-
-# ---- reward program ----
-import jax.numpy as jnp
+    parts = [
+        jnp.ravel(state.sensors["body_vel"]),  # body_vel
+        jnp.ravel(state.sensors["gyro"]),  # gyro
+        jnp.ravel(state.sensors["gravity"]),  # gravity
+        jnp.ravel(state.sensors["joint_pos"] - DEFAULT_POSE),  # joint_offset
+        jnp.ravel(state.sensors["joint_vel"]),  # joint_vel
+        jnp.ravel(state.sensors["last_act"]),  # last_act
+        jnp.ravel(state.sensors["odom_xy"]),  # odom_xy
+        jnp.ravel(state.sensors["heading"]),  # heading
+    ]
+    return jnp.concatenate([jnp.asarray(p, jnp.float32) for p in parts])
 
 
 def compute_reward(state, action, next_state):
-    upright = next_state.info["upvector"][2] >= 0.3
-    near = jnp.linalg.norm(next_state.info["pos_xy"]) < SUCCESS_DIST
-    return jnp.where(upright & near, 1.0, 0.0)
+    reward = jnp.float32(0.0)
+    reward = reward + 0.25 * (jnp.where((next_state.info["upvector"][2] >= 0.3) & (jnp.linalg.norm(next_state.info["pos_xy"]) < SUCCESS_DIST), 1.0, 0.0))  # success
+    return jnp.asarray(reward, jnp.float32)
