@@ -320,6 +320,7 @@ def cmd_eval(args) -> int:
         import tempfile
         policy_dir = tempfile.mkdtemp(prefix="limen-transfer-")
     cfg = config_for(task, **ppo)
+    checkpoint_dir = str(Path(args.checkpoint).resolve()) if args.checkpoint else None
     if not args.no_sandbox:
         from limen.safety.sandbox import Limits, Worker
         from limen.task import worker_env
@@ -328,7 +329,8 @@ def cmd_eval(args) -> int:
             out = w.run("limen.evolution.evolve:evaluate_job",
                         {"task": args.task, "observation": text, "reward": reward,
                          "budget": overrides, "ppo": ppo, "seed": seed,
-                         "policy_dir": policy_dir, "observe": args.observe or "sim"},
+                         "policy_dir": policy_dir, "observe": args.observe or "sim",
+                         "checkpoint_dir": checkpoint_dir},
                         on_progress=_print_chunks)
             if out.ok and args.transfer is not None and out.value.get("policy"):
                 moved = w.run("limen.robot.transfer:transfer_job",
@@ -344,7 +346,8 @@ def cmd_eval(args) -> int:
         result = out.value
     else:
         result = evaluate_interface(task, Interface(text, reward), budget, cfg, seed=seed,
-                                    policy_dir=policy_dir, progress=_print_chunks)
+                                    policy_dir=policy_dir, progress=_print_chunks,
+                                    checkpoint_dir=checkpoint_dir)
         if args.transfer is not None and result.get("policy"):
             from limen.robot.policy import load_policy
             from limen.robot.transfer import transfer
@@ -669,6 +672,10 @@ def main(argv=None) -> int:
                         "model) and print that success beside the MJX one")
     v.add_argument("--longer", type=float, default=None, metavar="F",
                    help="re-train at F times the budget on fresh seeds (checks for a collapse)")
+    v.add_argument("--checkpoint", default=None, metavar="DIR",
+                   help="save the training there after every chunk and, where DIR holds one "
+                        "of this same training, go on from it (a stopped eval loses at most "
+                        "a chunk)")
     _add_ppo_flag(v)
     _add_budget_flags(v)
     _add_observe_flag(v)

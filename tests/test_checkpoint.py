@@ -127,3 +127,26 @@ def test_a_resumed_run_takes_up_its_candidates_training(tmp_path):
     [done] = store.load()
     assert done["ok"] and done["resumed"]["chunk"] == 1, done
     assert not list((store.root / "pending").iterdir())
+
+
+def test_limen_eval_checkpoint_goes_on_from_a_finished_chunk(easy, tmp_path, capsys):
+    """``limen eval --checkpoint DIR``: the same command run again trains no chunk twice."""
+    from limen.cli import main
+
+    task, interface, _ = easy
+    (tmp_path / "obs.py").write_text(interface.observation)
+    (tmp_path / "reward.py").write_text(interface.reward)
+    flags = [f"--{k.replace('_', '-')}={v}" for k, v in BUDGET.items()]
+    cmd = ["eval", "--task", "gridworld-easy", "--interface", str(tmp_path / "obs.py"),
+           "--reward", str(tmp_path / "reward.py"), "--no-sandbox", "--checkpoint",
+           str(tmp_path / "ckpt"), *flags]
+    assert main(cmd) == 0
+    first = capsys.readouterr().out
+    assert first.count("steps per seed, success") == 4 and "taken up" not in first
+    assert main(cmd) == 0
+    again = capsys.readouterr().out
+    assert "steps per seed, success" not in again  # every chunk was done already
+    assert "note: training taken up at chunk 4 of 4" in again
+    success = [line.split(" after ")[0] for line in first.splitlines()
+               if line.startswith("gridworld-easy: success")]
+    assert len(success) == 1 and success[0] in again  # the same result, read back
