@@ -7,10 +7,10 @@ are a hundred MB or more per candidate): a training taken up again starts every
 environment on a fresh episode, as the first chunk did. It is the same learner going on,
 not a bit-identical replay of an unstopped run, and the result says so (``resumed``).
 
-A checkpoint is one directory: ``learner.npz`` (the arrays) and ``meta.json`` (chunks
-done, the curve, seconds trained, and a fingerprint of everything that decides the
-training). ``meta.json`` is written last and names its npz, so a stop mid-write leaves
-the previous checkpoint whole. One whose fingerprint differs is not used.
+A checkpoint is one directory: ``learner-<chunk>.npz`` (the arrays) and ``meta.json``
+(chunks done, the curve, seconds trained, and a fingerprint of everything that decides
+the training). ``meta.json`` is written after its npz and names it, so a stop mid-write
+leaves the previous checkpoint whole. One whose fingerprint differs is not used.
 """
 
 from __future__ import annotations
