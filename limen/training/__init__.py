@@ -8,6 +8,7 @@ never the evolved reward.
     config.py         PPOConfig (every setting, grouped by trainer), config_for (a task's
                       settings and overrides), preset_overrides (``--ppo NAME``)
     plan.py           a budget as chunks of updates; prefix_checkpoint (1x inside 2x)
+    checkpoint.py     a training's learner saved after every chunk, taken up after a stop
     trainer.py        make_trainer (the trainer cfg.network names), compile_trainer
     mlp_trainer.py    PPO on MLPs, discrete or continuous actions (the default)
     gru_trainer.py    PPO on the reference's recurrent net, whole sequences per minibatch
