@@ -84,12 +84,12 @@ metas=$(for m in "$run"/pending/*.train/meta.json; do
           [ -f "$m" ] && echo "$(chunk_of "$m") $m"; done | sort -rn | cut -d' ' -f2)
 for meta in $metas; do
   d=$(dirname "$meta"); id=$(basename "$d" .train)
-  size=$(du -sb --exclude='.*.tmp' "$d" | cut -f1)
+  size=$(du -sb --exclude='.*.tmp*' "$d" | cut -f1)
   if [ $(( used + size )) -gt "$budget" ]; then
     echo "left out $id's checkpoint ($size bytes): over CKPT_MB" | tee -a "$log"; continue
   fi
   used=$(( used + size ))
-  tar czf "$out/ckpt-$id.tgz" --exclude='.*.tmp' -C "$(dirname "$run")" \
+  tar czf "$out/ckpt-$id.tgz" --exclude='.*.tmp*' -C "$(dirname "$run")" \
     "$(basename "$run")/pending/$id.train"
   echo "packed $id's training at chunk $(chunk_of "$meta") into $out/ckpt-$id.tgz" \
     | tee -a "$log"

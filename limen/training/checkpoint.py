@@ -53,17 +53,20 @@ def host_array(x):
 
 def save(directory, tag: str, runner, chunk: int, curves: list, run_s: float) -> None:
     """Keep ``runner``'s learner after ``chunk`` chunks (replacing the one before)."""
+    from limen.evolution.store import atomic_write
+
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
     leaves = [host_array(x) for x in jax.tree.leaves(_learner(runner))]
     name = f"learner-{chunk:04d}.npz"
     with open(d / f".{name}.tmp", "wb") as f:
         np.savez(f, *leaves)
+        f.flush()
+        os.fsync(f.fileno())  # on disk before the meta.json that names it
     os.replace(d / f".{name}.tmp", d / name)
     meta = {"fingerprint": tag, "chunk": chunk, "npz": name, "run_s": run_s,
             "curves": curves}
-    (d / ".meta.json.tmp").write_text(json.dumps(meta))
-    os.replace(d / ".meta.json.tmp", d / "meta.json")
+    atomic_write(d / "meta.json", json.dumps(meta))
     for old in d.glob("learner-*.npz"):
         if old.name != name:
             old.unlink(missing_ok=True)
