@@ -57,42 +57,14 @@ COLUMNS=200 "$py" -m limen.cli show "$run" > "$out/show-$task-robot.txt" 2>&1
 echo "- $(date -u +%FT%TZ) ${gpu:-no GPU}: $(( $(date +%s) - start )) s, evolve exit $rc," \
   "candidates $before -> $(cat "$run/candidates.jsonl" 2>/dev/null | wc -l)" >> "$run/calls.md"
 
-archive=$out/run-$task-robot.tgz
-# Policies of the best two candidates only (about 1 MB each; a call brings back 16 MiB):
-# their native transfer runs after the call, on any machine's CPU (limen transfer).
-left_out=$("$py" - "$run" <<'EOF2'
-import json, sys
-from pathlib import Path
-run = Path(sys.argv[1])
-recs = [json.loads(l) for l in (run / "candidates.jsonl").read_text().splitlines() if l.strip()]
-best = sorted((r for r in recs if r.get("ok")), key=lambda r: -(r.get("fitness") or 0.0))[:2]
-kept = {r["id"] for r in best}
-saved = sorted(p.name for p in (run / "policies").glob("*") if p.is_dir())
-print(" ".join(f"--exclude={run.name}/policies/{c}" for c in saved if c not in kept))
-EOF2
-)
-tar czf "$archive" $left_out --exclude='*.train' -C "$(dirname "$run")" "$(basename "$run")"
-echo "packed $(cat "$run/candidates.jsonl" 2>/dev/null | wc -l) candidates into $archive" \
-  "($(stat -c %s "$archive") bytes)" | tee -a "$log"
-# The trainings stopped mid-way (pending/<id>.train/, about 14 MB each on go1-push),
-# furthest first, one file each, while they stay under CKPT_MB in all (the next call
-# carries them back: 64 MiB for the whole tree). Unpack each here as the run:
-#   tar xzf ckpt-<id>.tgz -C results/runs
-chunk_of() { grep -o '"chunk": [0-9]*' "$1" | head -1 | tr -dc 0-9; }
-budget=$(( ${CKPT_MB:-30} * 1024 * 1024 )); used=0
-metas=$(for m in "$run"/pending/*.train/meta.json; do
-          [ -f "$m" ] && echo "$(chunk_of "$m") $m"; done | sort -rn | cut -d' ' -f2)
-for meta in $metas; do
-  d=$(dirname "$meta"); id=$(basename "$d" .train)
-  size=$(du -sb --exclude='.*.tmp*' "$d" | cut -f1)
-  if [ $(( used + size )) -gt "$budget" ]; then
-    echo "left out $id's checkpoint ($size bytes): over CKPT_MB" | tee -a "$log"; continue
-  fi
-  used=$(( used + size ))
-  tar czf "$out/ckpt-$id.tgz" --exclude='.*.tmp*' -C "$(dirname "$run")" \
-    "$(basename "$run")/pending/$id.train"
-  echo "packed $id's training at chunk $(chunk_of "$meta") into $out/ckpt-$id.tgz" \
-    | tee -a "$log"
-done
+# The run without its checkpoints, the best two candidates' policies (about 1 MB each; a
+# call brings back 16 MiB a file: their native transfer runs after the call, on any CPU,
+# limen transfer), and the trainings stopped mid-way (pending/<id>.train/, about 14 MB
+# each on go1-push) as ckpt-<id>.tgz, furthest first, under CKPT_MB in all (the next call
+# carries them back: 64 MiB for the whole tree). Unpack each here with
+#   tar xzf FILE -C results/runs
+"$py" bench/pack_run.py "$run" "$out" --ckpt-mb "${CKPT_MB:-30}" 2>&1 | tee -a "$log"
+[ -f "$out/run-$(basename "$run").tgz" ] && [ "$(basename "$run")" != "$task-robot" ] &&
+  mv "$out/run-$(basename "$run").tgz" "$out/run-$task-robot.tgz"
 tail -25 "$out/show-$task-robot.txt"
 case $rc in 0|124|130) exit 0 ;; *) exit "$rc" ;; esac  # a time limit is a normal end

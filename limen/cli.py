@@ -192,7 +192,8 @@ def _evolve_settings(args, store):
                     devices=[d for d in (args.devices or "").split(",") if d],
                     workers_per_device=args.workers_per_device,
                     fitness=args.fitness, observe=args.observe or "sim",
-                    batch=args.batch or 0, save_policies=args.save_policies)
+                    batch=args.batch or 0, save_policies=args.save_policies,
+                    seed_from=args.seed_from, seed_n=args.seed_n)
 
 
 def _add_observe_flag(p: argparse.ArgumentParser):
@@ -598,6 +599,12 @@ def main(argv=None) -> int:
                    help="train the offline mutator's genomes G at a time in one graph, as data "
                         "for a trainer compiled once per task (no compile per candidate); "
                         "other candidates (the default, an LLM's) beside it as usual")
+    e.add_argument("--seed-from", default=None, metavar="RUN",
+                   help="open the run with the best candidates of the run in RUN (same task): "
+                        "a sim-mode run's genomes carried onto the sensors with --observe "
+                        "robot, by the task's offline['robot_port'] table")
+    e.add_argument("--seed-n", type=int, default=3, metavar="N",
+                   help="with --seed-from: how many of its best (iterations 1..N; 3)")
     e.add_argument("--evolve", default="joint", choices=("joint", "reward", "obs"),
                    help="which program evolves; the other stays the task's default")
     e.add_argument("--iid", type=int, default=None, metavar="N",

@@ -252,6 +252,18 @@ OFFLINE["robot_features"] = {  # besides each sensor as it reads (limen/robot/mo
 }
 OFFLINE["robot_default"] = ["body_vel", "gyro", "gravity", "joint_offset", "joint_vel",
                             "last_act", "odom_xy", "heading"]
+# How each sim-mode feature reads on the robot (--seed-from a sim-mode run,
+# limen/mutators/port.py): None where no sensor measures it (the push, the true height,
+# the world-frame velocity, the episode clock and what derives from them).
+OFFLINE["robot_port"] = {
+    "linvel": "body_vel", "gyro": "gyro", "gravity": "gravity", "joint_pos": "joint_offset",
+    "joint_vel": "joint_vel", "last_act": "last_act", "pos_xy": "odom_xy", "height": None,
+    "heading": "heading", "push_force": None, "upvector": None, "tilt": "tilt",
+    "heading_sincos": "heading_sincos", "height_error": None, "drift_dist": "drift_dist",
+    "drift_body": "drift_body", "mean_drift": None, "world_vel": None,
+    "torque": "torque_scaled", "ctrl_error": "ctrl_error", "push_dir": None,
+    "push_active": None, "push_phase": None, "time": None,
+}
 
 
 def load_model():

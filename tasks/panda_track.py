@@ -163,6 +163,7 @@ def offline_hints(joint_lo, joint_hi) -> dict:
         "helpers": helpers,
         "robot_features": ROBOT_FEATURES,
         "robot_default": ["joint_pos", "joint_vel", "gripper_pos", "target_pos"],
+        "robot_port": ROBOT_PORT,
     }
 
 
@@ -221,6 +222,17 @@ ROBOT_FEATURES = {  # besides each sensor as it reads (limen/robot/mode.py)
     "fingers_scaled": (2, f'{_S}["fingers"] * 25.0'),
     "ctrl_error": (7, f'{_S}["ctrl"][:7] - {_S}["joint_pos"]'),
     "clock": (1, f'{_S}["time"] / (MAX_STEPS * CTRL_DT)'),
+}
+
+# How each sim-mode feature reads on the robot (--seed-from a sim-mode run,
+# limen/mutators/port.py). None: no sensor measures it (the previous command and the
+# action derived from it, the joint limits' margin, the trajectory's own parameters).
+ROBOT_PORT = {
+    "joint_pos": "joint_pos", "joint_vel": "joint_vel", "gripper_pos": "gripper_pos",
+    "target_pos": "target_pos", "error": "error", "dist": "dist",
+    "target_vel": "target_vel_scaled", "lead_error": "lead_error", "fingers": "fingers_scaled",
+    "ctrl": "ctrl", "prev_ctrl": None, "last_action": None, "ctrl_error": "ctrl_error",
+    "joint_margin": None, "time": "clock", "phase": None, "traj_params": None,
 }
 
 

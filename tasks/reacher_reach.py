@@ -189,6 +189,15 @@ OFFLINE["robot_features"] = {  # besides each sensor as it reads (limen/robot/mo
     "inside": (1, f'(jnp.linalg.norm({_TO}) < SUCCESS_RADIUS).astype(jnp.float32)'),
 }
 OFFLINE["robot_default"] = ["joint_pos", "joint_vel", "target_pos"]
+# How each sim-mode feature reads on the robot (--seed-from a sim-mode run,
+# limen/mutators/port.py); the fingertip's sensors read in metres where the sim feature
+# divides by 0.1, which PPO's observation normalisation makes no matter. None: no sensor.
+OFFLINE["robot_port"] = {
+    "joint_pos": "joint_pos", "joint_vel": "joint_vel", "target_pos": "target_pos",
+    "joint_sincos": "joint_sincos", "finger_pos": "finger_pos", "finger_vel": "finger_vel",
+    "to_target": "to_target", "dist": "dist", "direction": "direction", "inside": "inside",
+    "hold": None, "last_action": "last_act", "time": None, "target_polar": None,
+}
 
 
 def load_model():

@@ -351,6 +351,14 @@ def test_check_task_checks_the_robot_default_and_every_sensor_feature():
     check_robot(report, broken, trans)
     bad = [f for f in report.of("robot") if f.status == "fail"]
     assert [f.name for f in bad] == ["cheat"] and 'state.info["dist"]' in bad[0].detail
+    port = next(f for f in found if f.name == "robot_port")
+    assert "dropped when ported: hold, time, target_polar" in port.detail, port.detail
+    # a port table naming no robot feature is a finding too
+    hints = {**sim.offline, "robot_port": {**sim.offline["robot_port"], "hold": "hold_steps"}}
+    report = TaskReport(sim.name, sim.name, sim.family)
+    check_robot(report, dataclasses.replace(sim, offline=hints), trans)
+    bad = [f for f in report.of("robot") if f.status == "fail"]
+    assert [f.name for f in bad] == ["robot_port"] and "hold_steps" in bad[0].detail
 
 
 def test_robot_mode_draws_each_episodes_dynamics_and_latency():
@@ -402,3 +410,103 @@ def test_the_sim_nodes_rollout_job_rolls_a_robot_mode_candidate_out_on_its_senso
                       sensed=v["sensed"])
     back = read_bag(write_bag(tmp_path / "bag", traj, "reacher-reach", dt=v["ctrl_dt"]))
     np.testing.assert_allclose(back.sensed["joint_pos"], v["sensed"]["joint_pos"], atol=1e-6)
+
+
+# ---- --seed-from: a sim-mode run's best carried onto the sensors (limen/mutators/port.py)
+
+def test_every_sim_feature_has_a_declared_robot_reading_and_the_ported_phi_passes(case):
+    """The task's robot_port table answers for each sim-mode feature, and a genome of every
+    sim feature, carried over, is a φ of sensors only that the robot-mode check passes."""
+    from limen.mutators.port import port
+
+    task, trans = case
+    sim = MAKERS[task.name].make()
+    table = sim.offline["robot_port"]
+    assert set(table) == set(sim.offline["features"]), "robot_port must answer for every feature"
+    genome = {"obs": list(sim.offline["features"]), "reward": {"success": 1.0}}
+    record = {"id": "c0042", "fitness": 0.5, "meta": {"genome": genome},
+              "observation": "", "reward": ""}
+    p = port(task, record, "some-sim-run", "sim")
+    kept = [table[f] for f in genome["obs"] if table[f] is not None]
+    assert p.meta["genome"]["obs"] == list(dict.fromkeys(kept))
+    assert p.meta["genome"]["reward"] == {"success": 1.0}
+    assert p.meta["ported_from"] == {"run": "some-sim-run", "id": "c0042", "observe": "sim",
+                                     "fitness": 0.5}
+    dropped = [f for f in genome["obs"] if table[f] is None]
+    assert f"dropped {', '.join(dropped)}" in p.note
+    phi = p.interface.observation.split("def get_observation", 1)[1].split("def ", 1)[0]
+    assert "state.info" not in phi and "state.data" not in phi, phi
+    checked = _trace(task, p.interface.observation, trans)
+    assert checked.obs_dim == sum(task.offline["features"][f][0] for f in p.meta["genome"]["obs"])
+
+
+def _sim_run(path, records, task="go1-push"):
+    from limen.evolution.store import RunStore
+
+    store = RunStore(path)
+    store.create({"task": task, "observe": "sim"})
+    for r in records:
+        store.append(r)
+    return store
+
+
+def test_a_robot_run_seeded_from_a_sim_run_opens_with_its_best_carried_over(tmp_path, go1_case):
+    from limen.evolution.evolve import Evolution, Settings
+    from limen.evolution.store import RunStore
+
+    task, trans = go1_case
+    sim_genome = {"obs": ["linvel", "gyro", "gravity", "joint_pos", "push_force", "tilt"],
+                  "reward": {"success": 1.0, "tilt": 1.0}}
+    llm_phi = _phi('state.info["push_force"] / 100.0')  # an LLM's φ: no genome, reads the push
+
+    def rec(cid, fitness, meta, obs=""):
+        return {"id": cid, "iteration": int(cid[1:]), "ok": True, "obs_dim": 10,
+                "reward_nodes": 20, "fitness": fitness, "meta": meta, "observation": obs,
+                "reward": task.default_reward}
+
+    _sim_run(tmp_path / "sim", [rec("c0000", 0.2, {}, task.default_observation),
+                                rec("c0001", 0.9, {"genome": sim_genome}),
+                                rec("c0002", 0.7, {}, llm_phi),
+                                {"id": "c0003", "iteration": 3, "ok": False, "fitness": 0.99}])
+    settings = Settings(task="go1-push", observe="robot", iterations=4,
+                        seed_from=str(tmp_path / "sim"), seed_n=2)
+    evo = Evolution(settings, RunStore(tmp_path / "robot"))
+    evo.resume()
+    first, failed = evo.propose(1)  # the best: c0001's genome on the sensors
+    assert failed is None and first["mutator"] == "port" and first["parent"] is None
+    assert first["meta"]["ported_from"]["id"] == "c0001"
+    assert first["meta"]["genome"] == {"obs": ["body_vel", "gyro", "gravity", "joint_offset", "tilt"],
+                                       "reward": {"success": 1.0, "tilt": 1.0}}
+    assert "linvel->body_vel" in first["note"] and "dropped push_force" in first["note"]
+    _trace(task, first["observation"], trans)  # deployable: the robot check passes
+    second, failed = evo.propose(2)  # the LLM's φ as written, which the check refuses
+    assert failed is None and second["observation"] == llm_phi
+    assert "as written" in second["note"]
+    with pytest.raises(Rejected) as e:
+        _trace(task, second["observation"], trans)
+    assert 'state.info["push_force"]' in e.value.message
+    third, failed = evo.propose(3)  # past --seed-n: the offline mutator as usual
+    assert failed is None and third["mutator"] == "offline"
+    assert "ported_from" not in third["meta"]
+    assert json.loads((tmp_path / "robot" / "run.json").read_text())["seed_from"] == str(tmp_path / "sim")
+
+
+def test_seed_from_a_run_of_another_task_fails_before_anything_runs(tmp_path):
+    from limen.evolution.evolve import Evolution, Settings
+    from limen.evolution.store import RunStore
+
+    _sim_run(tmp_path / "sim", [], task="reacher-reach")
+    settings = Settings(task="go1-push", observe="robot", seed_from=str(tmp_path / "sim"))
+    with pytest.raises(ValueError, match="a run of task 'reacher-reach', not 'go1-push'"):
+        Evolution(settings, RunStore(tmp_path / "robot"))
+    with pytest.raises(ValueError, match="no run there"):
+        Evolution(Settings(task="go1-push", observe="robot", seed_from=str(tmp_path / "none")),
+                  RunStore(tmp_path / "robot2"))
+
+
+def test_reacher_port_table_answers_for_every_feature_with_robot_features():
+    sim = reacher_reach.make()
+    robot = robot_task(sim)
+    table = sim.offline["robot_port"]
+    assert set(table) == set(sim.offline["features"])
+    assert {v for v in table.values() if v} <= set(robot.offline["features"])

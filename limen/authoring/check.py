@@ -139,6 +139,29 @@ def check_robot(report, task, transitions) -> None:
         program, why = checked(Interface(source, ZERO_REWARD), robot, sensed)
         report.add("robot", name, "robot_features", "ok" if program else "fail",
                    why or "a sensor feature")
+    check_port_table(report, task, robot)
+
+
+def check_port_table(report, task, robot) -> None:
+    """``offline["robot_port"]`` (--seed-from, limen/mutators/port.py): each sim feature's
+    robot reading must be a robot-mode feature; a sim feature it leaves out is dropped."""
+    table = task.offline.get("robot_port")
+    if table is None:
+        report.add("robot", "robot_port", "robot_port", "note", "no robot_port table: a "
+                   "sim-mode run's genomes cannot seed a robot-mode run (--seed-from)")
+        return
+    unknown = sorted({v for v in table.values() if v is not None} - set(robot.offline["features"]))
+    silent = [f for f in task.offline.get("features", {}) if f not in table]
+    if unknown:
+        report.add("robot", "robot_port", "robot_port", "fail",
+                   f"names {unknown}, which are no robot-mode feature (a sensor or "
+                   "robot_features)")
+    else:
+        dropped = [f for f, v in table.items() if v is None] + silent
+        report.add("robot", "robot_port", "robot_port", "ok" if not silent else "note",
+                   f"{len(table) - len(dropped) + len(silent)} sim features read on the robot; "
+                   f"dropped when ported: {', '.join(dropped) or 'none'}"
+                   + (f" ({', '.join(silent)} not in the table)" if silent else ""))
 
 
 __all__ = ["TaskLoadError", "TaskReport", "check_task", "format_report", "load"]

@@ -66,6 +66,8 @@ class Settings:
     fitness: str = "final"  # final (the paper's) | robust (min of final and 2x-budget success)
     observe: str = "sim"  # sim (the paper's: φ reads the simulator) | robot (its sensors only)
     batch: int = 0  # >0: offline genomes train this many at a time as data (limen/genomes/)
+    seed_from: str | None = None  # a run whose best candidates open this one (mutators/port.py)
+    seed_n: int = 3  # how many of them: iterations 1..seed_n
 
     def __post_init__(self):
         """The checks that need no task: a bad setting fails where it is made (the CLI,
@@ -77,6 +79,8 @@ class Settings:
         check_mode(self.observe)
         if not isinstance(self.batch, int) or self.batch < 0:
             raise ValueError(f"batch must be a whole number of genomes, not {self.batch!r}")
+        if not isinstance(self.seed_n, int) or self.seed_n < 1:
+            raise ValueError(f"seed_n must be 1 or more candidates, not {self.seed_n!r}")
         if self.batch:
             from limen.evolution.batched import refuse
             if why := refuse(self):
@@ -234,6 +238,9 @@ class Evolution:
         self.records: list[dict] = []
         self.todo: list[int] = []  # iterations ``ask`` has still to give (``resume``)
         self._kept_1x: dict[str, dict] = {}  # 1x results taken up from pending/ on resume
+        self._seeds: tuple[str, list] | None = None  # --seed-from: its mode, best records
+        if settings.seed_from and not store.exists():
+            self.seeds()  # a bad --seed-from fails here, before anything runs
 
     def new_worker(self, env: dict | None = None) -> Worker:
         """A sandboxed worker with the run's limits and the task's environment (+ ``env``)."""
@@ -542,6 +549,8 @@ class Evolution:
             return kept["record"], None
         if iteration == 0:
             return self.default_record(), None
+        if self.s.seed_from and iteration <= min(self.s.seed_n, len(self.seeds()[1])):
+            return self._seeded(cid, iteration)
         ctx = self.context(iteration)
         record = {"id": cid, "iteration": iteration, "parent": ctx.parent["id"],
                   "mutator": self.mutator.name}
@@ -556,6 +565,32 @@ class Evolution:
             self.store.write_transcript(cid, transcript)
         record.update(observation=proposal.interface.observation,
                       reward=proposal.interface.reward, note=proposal.note, meta=meta)
+        self._fix_mode(record)
+        self.store.write_pending(cid, {"record": record})
+        return record, None
+
+    def seeds(self) -> tuple[str, list]:
+        """--seed-from's run: its observe mode and best records (read once, when first
+        needed, so a resumed run past its seeds no longer needs that run)."""
+        if self._seeds is None:
+            from limen.mutators.port import source_elites
+            self._seeds = source_elites(self.s.seed_from, self.task.name, self.s.seed_n)
+        return self._seeds
+
+    def _seeded(self, cid: str, iteration: int) -> tuple[dict, dict | None]:
+        """Iteration ``iteration`` of a --seed-from run: that run's ``iteration``-th best
+        candidate, carried into this run's observe mode (limen/mutators/port.py)."""
+        from limen.mutators.port import port
+
+        observe, elites = self.seeds()
+        record = {"id": cid, "iteration": iteration, "parent": None, "mutator": "port"}
+        try:
+            proposal = port(self.task, elites[iteration - 1], self.s.seed_from, observe)
+        except MutationError as e:
+            return record, self._mutation_failed(record, e)
+        record.update(observation=proposal.interface.observation,
+                      reward=proposal.interface.reward, note=proposal.note,
+                      meta=dict(proposal.meta))
         self._fix_mode(record)
         self.store.write_pending(cid, {"record": record})
         return record, None
