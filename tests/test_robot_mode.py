@@ -475,8 +475,9 @@ def test_a_robot_run_seeded_from_a_sim_run_opens_with_its_best_carried_over(tmp_
     first, failed = evo.propose(1)  # the best: c0001's genome on the sensors
     assert failed is None and first["mutator"] == "port" and first["parent"] is None
     assert first["meta"]["ported_from"]["id"] == "c0001"
-    assert first["meta"]["genome"] == {"obs": ["body_vel", "gyro", "gravity", "joint_offset", "tilt"],
-                                       "reward": {"success": 1.0, "tilt": 1.0}}
+    assert first["meta"]["genome"] == {
+        "obs": ["body_vel", "gyro", "gravity", "joint_offset", "tilt"],
+        "reward": {"success": 1.0, "tilt": 1.0}}
     assert "linvel->body_vel" in first["note"] and "dropped push_force" in first["note"]
     _trace(task, first["observation"], trans)  # deployable: the robot check passes
     second, failed = evo.propose(2)  # the LLM's φ as written, which the check refuses
@@ -488,7 +489,8 @@ def test_a_robot_run_seeded_from_a_sim_run_opens_with_its_best_carried_over(tmp_
     third, failed = evo.propose(3)  # past --seed-n: the offline mutator as usual
     assert failed is None and third["mutator"] == "offline"
     assert "ported_from" not in third["meta"]
-    assert json.loads((tmp_path / "robot" / "run.json").read_text())["seed_from"] == str(tmp_path / "sim")
+    saved = json.loads((tmp_path / "robot" / "run.json").read_text())
+    assert saved["seed_from"] == str(tmp_path / "sim") and saved["seed_n"] == 2
 
 
 def test_seed_from_a_run_of_another_task_fails_before_anything_runs(tmp_path):

@@ -65,8 +65,10 @@ def port(task, record: dict, source_run: str, source_observe: str) -> Proposal:
     genome = (record.get("meta") or {}).get("genome")
     if source_observe == target or not genome or task.family not in LIBRARIES:
         why = "" if source_observe == target else "; its φ as written (no genome to carry)"
+        if genome:  # the offline mutator goes on from it
+            meta["genome"] = genome
         return Proposal(Interface(record["observation"], record["reward"]),
-                        f"seeded from {label}{why}", {**meta, **({"genome": genome} if genome else {})})
+                        f"seeded from {label}{why}", meta)
     if source_observe != "sim" or target != "robot":
         raise MutationError(f"cannot carry a {source_observe}-mode genome into {target} mode")
     table = task.offline.get("robot_port")
