@@ -25,7 +25,7 @@ import tempfile
 from pathlib import Path
 
 
-def best_ids(run: Path, n: int) -> set[str]:
+def finished(run: Path) -> list[dict]:
     recs = []
     log = run / "candidates.jsonl"
     for line in (log.read_text().splitlines() if log.exists() else []):
@@ -33,17 +33,19 @@ def best_ids(run: Path, n: int) -> set[str]:
             recs.append(json.loads(line))
         except json.JSONDecodeError:
             continue  # a torn last line
+    return recs
+
+
+def best_ids(recs: list[dict], n: int) -> set[str]:
     ok = sorted((r for r in recs if r.get("ok")), key=lambda r: -(r.get("fitness") or 0.0))
     return {r["id"] for r in ok[:n]}
 
 
-def copy_run(run: Path, dst: Path, keep: set[str]) -> None:
+def copy_run(run: Path, dst: Path) -> None:
+    """The run without checkpoints, policies or temporary files."""
     def skip(folder, names):
-        here = Path(folder)
         out = {n for n in names if n.endswith(".train") or n.startswith(".")}
-        if here.name == "policies":
-            out |= {n for n in names if n not in keep}
-        return out
+        return out | ({"policies"} if Path(folder) == run else set())
 
     shutil.copytree(run, dst, ignore=skip)
 
@@ -78,13 +80,15 @@ def main(argv=None) -> int:
     a.outdir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
         stage = Path(tmp) / name
-        copy_run(run, stage, best_ids(run, a.policies))
+        copy_run(run, stage)
+        recs = finished(stage)  # the copy's: what the archive holds
+        for cid in best_ids(recs, a.policies):
+            if (run / "policies" / cid).is_dir():
+                shutil.copytree(run / "policies" / cid, stage / "policies" / cid)
         archive = a.outdir / f"run-{name}.tgz"
         with tarfile.open(archive, "w:gz") as t:
             t.add(stage, arcname=name)
-        n = sum(1 for _ in (stage / "candidates.jsonl").open()) if (
-            stage / "candidates.jsonl").exists() else 0
-        print(f"packed {n} candidates into {archive} ({archive.stat().st_size} bytes)")
+        print(f"packed {len(recs)} candidates into {archive} ({archive.stat().st_size} bytes)")
         trains = []
         for train in sorted((run / "pending").glob("*.train")):
             cid = train.name[: -len(".train")]

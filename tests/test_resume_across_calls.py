@@ -108,3 +108,64 @@ def test_xla_cache_travels_newest_first_under_the_cap(tmp_path):
                        env={**os.environ, "PYTHON": sys.executable}, capture_output=True,
                        text=True)
     assert r.returncode == 2 and "no archive" in r.stderr
+
+
+def test_pack_run_takes_a_live_run_as_it_stands(tmp_path):
+    """bench/pack_run.py (each device call's pack, also while the evolution runs): the run
+    without checkpoints and with the best two policies only; each checkpoint as its
+    meta.json and the npz that names, unpacked here into one that loads; a checkpoint
+    whose npz is gone (replaced mid-pack) left out, and the cap kept."""
+    import numpy as np
+
+    from limen.training import checkpoint
+
+    run = tmp_path / "live"
+    (run / "pending").mkdir(parents=True)
+    (run / "run.json").write_text("{}")
+    recs = [{"id": f"c000{i}", "ok": True, "fitness": f} for i, f in enumerate([0.2, 0.9, 0.5])]
+    (run / "candidates.jsonl").write_text(
+        "".join(json.dumps(r) + "\n" for r in recs) + '{"id": "c0003", "ok"')  # torn line
+    for r in recs:
+        (run / "policies" / r["id"]).mkdir(parents=True)
+        (run / "policies" / r["id"] / "policy.npz").write_bytes(b"x")
+
+    def train(cid, chunk, npz_there=True, size=1000):
+        d = run / "pending" / f"{cid}.train"
+        d.mkdir()
+        name = f"learner-{chunk:04d}.npz"
+        if npz_there:
+            np.savez(d / name, np.arange(size, dtype=np.float32))
+        np.savez(d / f"learner-{chunk - 1:04d}.npz", np.zeros(3))  # an older one, not named
+        (d / ".learner-9999.npz.tmp").write_bytes(b"half")  # a save under way
+        (d / "meta.json").write_text(json.dumps({"fingerprint": "f" + cid, "chunk": chunk,
+                                                 "npz": name, "run_s": 1.0, "curves": []}))
+
+    train("c0004", 6)
+    train("c0005", 8, size=300_000)  # 1.2 MB: over the cap once c0004 is in
+    train("c0006", 9, npz_there=False)  # its npz replaced between the two reads
+    out = tmp_path / "out"
+    r = subprocess.run([sys.executable, str(ROOT / "bench" / "pack_run.py"), str(run), str(out),
+                        "--ckpt-mb", "1.2"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert "left out c0006's checkpoint: unreadable" in r.stdout, r.stdout
+    assert sorted(p.name for p in out.iterdir()) == ["ckpt-c0004.tgz", "ckpt-c0005.tgz",
+                                                      "run-live.tgz"]
+    with tarfile.open(out / "run-live.tgz") as t:
+        names = t.getnames()
+    assert {"live/policies/c0001/policy.npz", "live/policies/c0002/policy.npz"} <= set(names)
+    assert not [n for n in names if "c0000" in n or ".train" in n or ".tmp" in n], names
+    back = tmp_path / "back"
+    for cid in ("c0004", "c0005"):
+        with tarfile.open(out / f"ckpt-{cid}.tgz") as t:
+            assert sorted(Path(n).name for n in t.getnames() if n.endswith((".json", ".npz"))) \
+                == ["learner-%04d.npz" % {"c0004": 6, "c0005": 8}[cid], "meta.json"]
+            t.extractall(back, filter="data")
+        saved, why = checkpoint.load(back / "live" / "pending" / f"{cid}.train", "f" + cid)
+        assert why is None and saved.chunk == {"c0004": 6, "c0005": 8}[cid]
+    assert "packed 3 candidates" in r.stdout  # the torn line is not one
+    # the cap: the furthest first, each one that still fits
+    r = subprocess.run([sys.executable, str(ROOT / "bench" / "pack_run.py"), str(run),
+                        str(tmp_path / "capped"), "--ckpt-mb", "1.0"], capture_output=True,
+                       text=True, timeout=60)
+    assert "left out c0005's checkpoint (1200" in r.stdout, r.stdout
+    assert "packed c0004's training at chunk 6" in r.stdout, r.stdout
