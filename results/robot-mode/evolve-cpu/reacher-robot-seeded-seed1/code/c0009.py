@@ -1,0 +1,33 @@
+# candidate c0009
+
+# Written by LIMEN's offline mutator from the genome {"obs": ["joint_pos", "joint_vel", "target_pos", "dist", "to_target"], "reward": {"neg_dist": 10.0, "success": 1.0}}
+import jax
+import jax.numpy as jnp
+
+
+GAMMA = 0.99  # discount of potential terms
+
+
+def target_polar(info):
+    # the target's distance from the shoulder (/0.1 m) and its bearing (sin, cos)
+    x, y = info["target_pos"][0], info["target_pos"][1]
+    r = jnp.sqrt(x * x + y * y)
+    return jnp.stack([r / 0.1, y / jnp.maximum(r, 1e-6), x / jnp.maximum(r, 1e-6)])
+
+
+def get_observation(state):
+    parts = [
+        jnp.ravel(state.sensors["joint_pos"]),  # joint_pos
+        jnp.ravel(state.sensors["joint_vel"]),  # joint_vel
+        jnp.ravel(state.sensors["target_pos"]),  # target_pos
+        jnp.ravel(jnp.linalg.norm((state.sensors["target_pos"] - state.sensors["finger_pos"])) / SUCCESS_RADIUS),  # dist
+        jnp.ravel((state.sensors["target_pos"] - state.sensors["finger_pos"]) / 0.1),  # to_target
+    ]
+    return jnp.concatenate([jnp.asarray(p, jnp.float32) for p in parts])
+
+
+def compute_reward(state, action, next_state):
+    reward = jnp.float32(0.0)
+    reward = reward + 1.0 * (jnp.where(next_state.info["dist"] < SUCCESS_RADIUS, 1.0, 0.0))  # success
+    reward = reward + 10.0 * (-next_state.info["dist"])  # neg_dist
+    return jnp.asarray(reward, jnp.float32)
