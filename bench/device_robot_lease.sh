@@ -9,17 +9,18 @@
 #
 # First call, from .mjdev/ (bench/make_device_bundle.sh; carry ".mjdev"):
 #   cd .mjdev && . bench/device_setup.sh && WORKERS=3 bash bench/device_robot_lease.sh start $OUT 560 22
-# Next calls, at once after the last one returned (carry nothing):
-#   bash .mjdev/bench/device_robot_lease.sh wait $OUT 580
+# Next calls, at once after the last one returned (carry nothing; the copy `start` made
+# in /tmp/limen-lease is the one that runs):
+#   bash /tmp/limen-lease/tree/bench/device_robot_lease.sh wait $OUT 580
 # Last call: SIGINT to the evolution SECONDS-50 s after the call starts (or when it has
 # ended by itself), then the pack:
-#   bash .mjdev/bench/device_robot_lease.sh stop $OUT 450
+#   bash /tmp/limen-lease/tree/bench/device_robot_lease.sh stop $OUT 450
 #
 #   start OUTDIR SECONDS [ITERATIONS] [limen evolve args...]
 #   wait|stop OUTDIR SECONDS
 # TASK (go1-push), RUN (results/runs/go1-push-robot, relative to .mjdev/), WORKERS (2)
-# and DEADLINE (1700 s: the evolution's own limit, past the 30 minutes a machine is
-# held) come from the environment. `wait` and `stop` exit 3 on a machine where no
+# and DEADLINE (1700 s: the evolution's own limit, just under the 30 minutes a machine
+# is held) come from the environment. `wait` and `stop` exit 3 on a machine where no
 # evolution was started (a fresh one): then rebuild the bundle and `start` again.
 set -uo pipefail
 here=/tmp/limen-lease  # the evolution's home on the device, outside the synced tree

@@ -9,8 +9,8 @@ they total under ``--ckpt-mb`` (the next call carries them back: 64 MiB for the 
 tree). Unpack each here with ``tar xzf FILE -C results/runs``.
 
 A live run keeps writing while this reads, so nothing is tarred in place: the run's files
-are copied first (a torn last line of candidates.jsonl is what ``RunStore.load`` drops on
-resume anyway), and a checkpoint is taken as its ``meta.json`` and the npz that it names,
+are copied first (``RunStore.load`` cuts a torn last line of candidates.jsonl off the
+copy, as a resume would), and a checkpoint is taken as its ``meta.json`` and the npz that it names,
 read again if a newer save replaced the npz in between.
 """
 
@@ -24,16 +24,9 @@ import tarfile
 import tempfile
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-def finished(run: Path) -> list[dict]:
-    recs = []
-    log = run / "candidates.jsonl"
-    for line in (log.read_text().splitlines() if log.exists() else []):
-        try:
-            recs.append(json.loads(line))
-        except json.JSONDecodeError:
-            continue  # a torn last line
-    return recs
+from limen.evolution.store import RunStore  # noqa: E402  (no JAX: safe on any python3)
 
 
 def best_ids(recs: list[dict], n: int) -> set[str]:
@@ -81,7 +74,7 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         stage = Path(tmp) / name
         copy_run(run, stage)
-        recs = finished(stage)  # the copy's: what the archive holds
+        recs = RunStore(stage).load()  # the copy's, its torn line cut: what the archive holds
         for cid in best_ids(recs, a.policies):
             if (run / "policies" / cid).is_dir():
                 shutil.copytree(run / "policies" / cid, stage / "policies" / cid)

@@ -150,7 +150,8 @@ def check_port_table(report, task, robot) -> None:
         report.add("robot", "robot_port", "robot_port", "note", "no robot_port table: a "
                    "sim-mode run's genomes cannot seed a robot-mode run (--seed-from)")
         return
-    unknown = sorted({v for v in table.values() if v is not None} - set(robot.offline["features"]))
+    from limen.mutators.port import unknown_targets
+    unknown = unknown_targets(table, robot.offline["features"])
     silent = [f for f in task.offline.get("features", {}) if f not in table]
     if unknown:
         report.add("robot", "robot_port", "robot_port", "fail",

@@ -53,6 +53,11 @@ def port_genome(genome: dict, table: dict) -> tuple[dict, list[str], list[str]]:
     return out, renamed, dropped
 
 
+def unknown_targets(table: dict, features: dict) -> list[str]:
+    """The robot features ``table`` names that ``features`` (robot mode's) lacks."""
+    return sorted({v for v in table.values() if v is not None} - set(features))
+
+
 def port(task, record: dict, source_run: str, source_observe: str) -> Proposal:
     """``record`` of the run ``source_run`` (observed ``source_observe``) as a proposal for
     ``task`` (loaded in this run's observe mode)."""
@@ -75,8 +80,7 @@ def port(task, record: dict, source_run: str, source_observe: str) -> Proposal:
     if not table:
         raise MutationError(f"task {task.name} declares no offline['robot_port'] table: "
                             "its sim-mode genomes cannot be carried to the robot")
-    unknown = sorted({v for v in table.values() if v is not None} - set(task.offline["features"]))
-    if unknown:
+    if unknown := unknown_targets(table, task.offline["features"]):
         raise MutationError(f"task {task.name}'s offline['robot_port'] names {unknown}, which "
                             "are no robot-mode feature (a sensor or offline['robot_features'])")
     ported, renamed, dropped = port_genome(genome, table)
