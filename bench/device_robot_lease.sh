@@ -18,12 +18,13 @@
 #
 #   start OUTDIR SECONDS [ITERATIONS] [limen evolve args...]
 #   wait|stop OUTDIR SECONDS
-# TASK (go1-push), RUN (results/runs/go1-push-robot, relative to .mjdev/), WORKERS (2)
-# and DEADLINE (1700 s: the evolution's own limit, just under the 30 minutes a machine
+# TASK (go1-push), RUN (results/runs/go1-push-robot, relative to .mjdev/), WORKERS (2),
+# OBSERVE (robot), LEASE (/tmp/limen-lease: another folder runs a second evolution on the
+# same card, its calls then name it too) and DEADLINE (1700 s: the evolution's own limit, just under the 30 minutes a machine
 # is held) come from the environment. `wait` and `stop` exit 3 on a machine where no
 # evolution was started (a fresh one): then rebuild the bundle and `start` again.
 set -uo pipefail
-here=/tmp/limen-lease  # the evolution's home on the device, outside the synced tree
+here=${LEASE:-/tmp/limen-lease}  # the evolution's home on the device, outside the synced tree
 if [ $# -lt 3 ]; then
   echo "usage: $0 start|wait|stop OUTDIR SECONDS [ITERATIONS] [limen evolve args...]" >&2
   exit 2
@@ -73,7 +74,7 @@ case $verb in
     # written from inside (setsid may fork), and `timeout` passes SIGINT on to limen.
     setsid bash -c 'echo $$ > "$0/pid"; exec timeout -s INT -k 30 "$1" "${@:2}"' "$here" \
       "${DEADLINE:-1700}" python3 -m limen.cli evolve --task "${TASK:-go1-push}" \
-      --observe robot --mutator offline --iterations "$iters" --devices 0 \
+      --observe "${OBSERVE:-robot}" --mutator offline --iterations "$iters" --devices 0 \
       --workers-per-device "${WORKERS:-2}" --save-policies --out "$RUN" \
       ${resume[@]+"${resume[@]}"} "$@" > "$here/evolve.log" 2>&1 < /dev/null &
     sleep 2

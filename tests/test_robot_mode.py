@@ -10,6 +10,7 @@ where sampling an MJX rollout compiles for minutes."""
 
 import json
 import random
+import shutil
 import subprocess
 import sys
 
@@ -491,6 +492,13 @@ def test_a_robot_run_seeded_from_a_sim_run_opens_with_its_best_carried_over(tmp_
     assert "ported_from" not in third["meta"]
     saved = json.loads((tmp_path / "robot" / "run.json").read_text())
     assert saved["seed_from"] == str(tmp_path / "sim") and saved["seed_n"] == 2
+    # resumed past its seeds (on another machine, say), the run no longer reads the source
+    shutil.rmtree(tmp_path / "sim")
+    again = Evolution(Settings(**{k: v for k, v in saved.items() if k != "created"}),
+                      RunStore(tmp_path / "robot"))
+    again.resume()
+    fourth, failed = again.propose(4)
+    assert failed is None and fourth["mutator"] == "offline"
 
 
 def test_seed_from_a_run_of_another_task_fails_before_anything_runs(tmp_path):

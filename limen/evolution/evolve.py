@@ -549,7 +549,9 @@ class Evolution:
             return kept["record"], None
         if iteration == 0:
             return self.default_record(), None
-        if self.s.seed_from and iteration <= min(self.s.seed_n, len(self.seeds()[1])):
+        # seed_n first: past it the source run is not read (it may be gone by then)
+        if (self.s.seed_from and iteration <= self.s.seed_n
+                and iteration <= len(self.seeds()[1])):
             return self._seeded(cid, iteration)
         ctx = self.context(iteration)
         record = {"id": cid, "iteration": iteration, "parent": ctx.parent["id"],
