@@ -75,6 +75,21 @@ def test_crossover_takes_from_top_performers(medium):
     assert got
 
 
+def test_no_proposal_undoes_its_own_edit(medium):
+    # seen on panda-track: "+reward action_rate; -reward action_rate; +obs ctrl_error"
+    m = make_mutator("offline")
+    parent = {"id": "c1", "fitness": 0.1, "meta": {"genome": xland_genes.default_genome()}}
+    compound = 0
+    for s in range(300):
+        ops = m.propose(MutationContext(medium, parent, rng=random.Random(s))).meta["ops"]
+        compound += len(ops) > 1
+        for kind in ("obs", "reward"):
+            added = {op.split()[1] for op in ops if op.startswith(f"+{kind} ")}
+            removed = {op.split()[1] for op in ops if op.startswith(f"-{kind} ")}
+            assert not added & removed, ops
+    assert compound > 100  # most proposals chain edits: the rule was put to the test
+
+
 def _bfs(grid, goal, passable):
     """Steps from every cell to the nearest goal cell, by breadth-first search."""
     import collections
