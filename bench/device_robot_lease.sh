@@ -18,6 +18,8 @@
 #
 #   start OUTDIR SECONDS [ITERATIONS] [limen evolve args...]
 #   wait|stop OUTDIR SECONDS
+# Two leases on one card (LEASE below) bring back more than the 8 files a call may: end
+# such a call with `bash <tree>/bench/out_fit.sh $OUT`, one tar in parts per folder.
 # TASK (go1-push), RUN (results/runs/go1-push-robot, relative to .mjdev/), WORKERS (2),
 # OBSERVE (robot), LEASE (/tmp/limen-lease: another folder runs a second evolution on the
 # same card, its calls then name it too) and DEADLINE (1700 s: the evolution's own limit, just under the 30 minutes a machine

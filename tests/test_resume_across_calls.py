@@ -169,3 +169,35 @@ def test_pack_run_takes_a_live_run_as_it_stands(tmp_path):
                        text=True, timeout=60)
     assert "left out c0005's checkpoint (1200" in r.stdout, r.stdout
     assert "packed c0004's training at chunk 6" in r.stdout, r.stdout
+
+
+def test_out_fit_makes_two_leases_come_back_whole(tmp_path):
+    """bench/out_fit.sh: each folder of $OUT one tar in parts under the 16 MiB a file may
+    have, loose files kept; the parts put back together give the folder byte for byte."""
+    out = tmp_path / "out"
+    big = os.urandom(20 * 1024 * 1024)  # a checkpoint pair the size the panda one had
+    (out / "panda").mkdir(parents=True)
+    (out / "panda" / "ckpt-c0004.tgz").write_bytes(big)
+    (out / "panda" / "lease.log").write_text("packed 4 candidates\n")
+    (out / "go1").mkdir()
+    (out / "go1" / "run-go1.tgz").write_bytes(b"run")
+    (out / "device.txt").write_text("NVIDIA H100 80GB HBM3\n")
+    script = ROOT / "bench" / "out_fit.sh"
+    r = subprocess.run(["bash", str(script), str(out)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["device.txt", "go1.tar.part-00", "panda.tar.part-00", "panda.tar.part-01"]
+    assert all(p.stat().st_size <= 16 * 1024 * 1024 for p in out.iterdir())
+    back = tmp_path / "back"
+    back.mkdir()
+    for d in ("panda", "go1"):
+        parts = sorted(out.glob(f"{d}.tar.part-*"))
+        subprocess.run(f"cat {' '.join(map(str, parts))} | tar xf - -C {back}", shell=True,
+                       check=True)
+    assert (back / "panda" / "ckpt-c0004.tgz").read_bytes() == big
+    assert (back / "go1" / "run-go1.tgz").read_bytes() == b"run"
+    # more files than come back: said, with a failing exit, not found out afterwards
+    for i in range(8):
+        (out / f"extra-{i}.txt").write_text("x")
+    r = subprocess.run(["bash", str(script), str(out)], capture_output=True, text=True)
+    assert r.returncode == 1 and "over 8 files" in r.stderr
