@@ -22,8 +22,8 @@
 # such a call with `bash <tree>/bench/out_fit.sh $OUT`, one tar in parts per folder.
 # TASK (go1-push), RUN (results/runs/go1-push-robot, relative to .mjdev/), WORKERS (2),
 # OBSERVE (robot), LEASE (/tmp/limen-lease: another folder runs a second evolution on the
-# same card, its calls then name it too) and DEADLINE (1700 s: the evolution's own limit, just under the 30 minutes a machine
-# is held) come from the environment. `wait` and `stop` exit 3 on a machine where no
+# same card, its calls then name it too) and DEADLINE (1700 s: the evolution's own limit,
+# just under the 30 minutes a machine is held) come from the environment. `wait` and `stop` exit 3 on a machine where no
 # evolution was started (a fresh one): then rebuild the bundle and `start` again.
 set -uo pipefail
 here=${LEASE:-/tmp/limen-lease}  # the evolution's home on the device, outside the synced tree

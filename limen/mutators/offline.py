@@ -45,9 +45,8 @@ class OfflineMutator:
         genome = _genome_of(ctx.parent) or lib.default_genome(hints)
         original = copy.deepcopy(genome)
         ops = []
-        touched: set[str] = set()  # what this proposal added or removed: not undone by it
         for _ in range(1 + sum(rng.random() < 0.5 for _ in range(self.max_ops - 1))):
-            op = self._one(genome, lib, hints, ctx, rng, touched)
+            op = self._one(genome, lib, hints, ctx, rng, original)
             if op:
                 ops.append(op)
         # A child equal to its parent would be evaluated for nothing: force one edit.
@@ -59,7 +58,7 @@ class OfflineMutator:
         for fallback in fallbacks:
             if genome != original:
                 break
-            op = fallback(genome, lib, hints, rng, touched)
+            op = fallback(genome, lib, hints, rng, original)
             if op:
                 ops.append(op)
         if genome == original:
@@ -70,7 +69,7 @@ class OfflineMutator:
 
     # --- operators: each edits the genome in place and says what it did, or returns None
 
-    def _one(self, genome, lib, hints, ctx, rng, touched):
+    def _one(self, genome, lib, hints, ctx, rng, parent):
         obs_ops = [(self._add_feature, 3), (self._remove_feature, 1), (self._resize_view, 1)]
         reward_ops = [(self._add_term, 3), (self._remove_term, 1), (self._reweight, 2)]
         ops = {"obs": obs_ops, "reward": reward_ops}.get(
@@ -79,16 +78,16 @@ class OfflineMutator:
         fn = rng.choices(fns, weights)[0]
         if fn is self._crossover:
             return fn(genome, ctx, rng)
-        return fn(genome, lib, hints, rng, touched)
+        return fn(genome, lib, hints, rng, parent)
 
-    # ``touched`` holds the features and terms the proposal so far added or removed; the
-    # add and remove operators leave them alone, so that no proposal is "+reward x;
-    # -reward x" (a child that differs from its parent by less than its note says).
+    # ``parent`` is the genome the proposal started from. Adding only what it lacked and
+    # removing only what it had, no proposal is "+reward x; -reward x" (a child that
+    # differs from its parent by less than its note says).
 
     @staticmethod
-    def _add_feature(genome, lib, hints, rng, touched):
+    def _add_feature(genome, lib, hints, rng, parent):
         missing = [f for f in lib.feature_names(hints)
-                   if f not in genome["obs"] and f not in touched]
+                   if f not in genome["obs"] and f not in parent["obs"]]
         views = [f for f in genome["obs"] if f.startswith(("view", "seen"))]
         if views:  # one local view is enough; resizing is its own operator
             missing = [f for f in missing if not f.startswith(("view", "seen"))]
@@ -96,21 +95,19 @@ class OfflineMutator:
             return None
         f = rng.choice(missing)
         genome["obs"].append(f)
-        touched.add(f)
         return f"+obs {f}"
 
     @staticmethod
-    def _remove_feature(genome, lib, hints, rng, touched):
-        removable = [f for f in genome["obs"] if f not in touched]
+    def _remove_feature(genome, lib, hints, rng, parent):
+        removable = [f for f in genome["obs"] if f in parent["obs"]]
         if len(genome["obs"]) < 2 or not removable:
             return None
         f = rng.choice(removable)
         genome["obs"].remove(f)
-        touched.add(f)
         return f"-obs {f}"
 
     @staticmethod
-    def _resize_view(genome, lib, hints, rng, touched):
+    def _resize_view(genome, lib, hints, rng, parent):
         if not hasattr(lib, "VIEW_SIZES"):
             return None
         views = [f for f in genome["obs"] if f.startswith(("view", "seen"))]
@@ -125,30 +122,28 @@ class OfflineMutator:
         return f"obs {old}->{new}"
 
     @staticmethod
-    def _add_term(genome, lib, hints, rng, touched):
+    def _add_term(genome, lib, hints, rng, parent):
         missing = [t for t in lib.reward_terms(hints)
-                   if t not in genome["reward"] and "R:" + t not in touched]
+                   if t not in genome["reward"] and t not in parent["reward"]]
         if not missing:
             return None
         t = rng.choice(missing)
         genome["reward"][t] = lib.reward_terms(hints)[t]
-        touched.add("R:" + t)
         return f"+reward {t}"
 
     @staticmethod
-    def _remove_term(genome, lib, hints, rng, touched):
+    def _remove_term(genome, lib, hints, rng, parent):
         removable = [t for t in genome["reward"] if (t not in ("sparse", "success")
                      or ("sparse" in genome["reward"] and "success" in genome["reward"]))
-                     and "R:" + t not in touched]
+                     and t in parent["reward"]]
         if len(genome["reward"]) < 2 or not removable:
             return None
         t = rng.choice(removable)
         del genome["reward"][t]
-        touched.add("R:" + t)
         return f"-reward {t}"
 
     @staticmethod
-    def _reweight(genome, lib, hints, rng, touched):
+    def _reweight(genome, lib, hints, rng, parent):
         t = rng.choice(sorted(genome["reward"]))
         factor = rng.choice([0.25, 0.5, 2.0, 4.0])
         w = min(max(genome["reward"][t] * factor, MIN_W), MAX_W)
