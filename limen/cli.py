@@ -151,9 +151,7 @@ def _evolve_settings(args, store):
     from limen.evolution.evolve import Settings
 
     if args.resume and store.exists():
-        saved = store.settings()
-        saved.pop("created", None)
-        settings = Settings(**saved)
+        settings = Settings.of_run(store)
         if args.iterations is not None:
             settings.iterations = args.iterations
         if args.max_cost is not None:
@@ -240,9 +238,7 @@ def cmd_prompt(args) -> int:
     if not store.exists():
         print(f"error: no run at {args.run}", file=sys.stderr)
         return 2
-    saved = store.settings()
-    saved.pop("created", None)
-    s = Settings(**{**saved, "mutator": "offline"})
+    s = Settings.of_run(store, mutator="offline")
     evo = Evolution(s, store)  # its worker starts only when a job runs: never, here
     evo.records = store.load()
     for r in evo.records:

@@ -494,7 +494,7 @@ def test_a_robot_run_seeded_from_a_sim_run_opens_with_its_best_carried_over(tmp_
     assert saved["seed_from"] == str(tmp_path / "sim") and saved["seed_n"] == 2
     # resumed past its seeds (on another machine, say), the run no longer reads the source
     shutil.rmtree(tmp_path / "sim")
-    again = Evolution(Settings(**{k: v for k, v in saved.items() if k != "created"}),
+    again = Evolution(Settings.of_run(RunStore(tmp_path / "robot")),
                       RunStore(tmp_path / "robot"))
     again.resume()
     fourth, failed = again.propose(4)

@@ -78,8 +78,7 @@ class Ablation:
         store = RunStore(self.folder / config)
         settings = config_settings(self.base, config, self.iid_n)
         if store.exists():
-            saved = {k: v for k, v in store.settings().items() if k != "created"}
-            settings = Settings(**saved)
+            settings = Settings.of_run(store)
         return Evolution(settings, store, mutator=mutator, on_event=on_event)
 
     def share_default(self, config: str, evo: Evolution) -> None:

@@ -86,6 +86,13 @@ class Settings:
             if why := refuse(self):
                 raise ValueError(why)
 
+    @classmethod
+    def of_run(cls, store: RunStore, **changes) -> "Settings":
+        """The settings a run was started with (its run.json, less the time it was made),
+        with ``changes`` on top."""
+        saved = {k: v for k, v in store.settings().items() if k != "created"}
+        return cls(**{**saved, **changes})
+
     def budget_on(self, task):
         """The task's Budget with this run's overrides."""
         return task.budget._replace(**self.budget)
