@@ -1,6 +1,8 @@
-"""Per-candidate seconds (check / compile / run) under several XLA flag sets, one process each.
+"""Per-candidate seconds (check / compile / run) under several XLA flag sets, one process each,
+each with an empty compile cache, and each row's compile and run time over the first row's.
 
-    python bench/compile_flags.py [--task gridworld-easy]
+    python bench/compile_flags.py [--task gridworld-easy]          # the GPU flag sets
+    JAX_PLATFORMS=cpu python bench/compile_flags.py --cpu [--task reacher-reach]
 """
 
 import argparse
@@ -8,6 +10,7 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 BENCH = str(Path(__file__).resolve().parent)  # offline_chain.py
@@ -15,6 +18,13 @@ FLAGSETS = {
     "xla-default": "",
     "no-autotune": "--xla_gpu_autotune_level=0",
     "no-autotune-no-triton-gemm": "--xla_gpu_autotune_level=0 --xla_gpu_enable_triton_gemm=false",
+}
+# CPU: LLVM's optimisation level of XLA's CPU backend (3 unless set). tests/conftest.py
+# runs the suite at 1, where compiling is most of a test's time (results/README.md).
+CPU_FLAGSETS = {
+    "xla-default": "",
+    "cpu-opt1": "--xla_backend_optimization_level=1",
+    "cpu-opt0": "--xla_backend_optimization_level=0",
 }
 
 CHILD = r"""
@@ -36,17 +46,24 @@ print(json.dumps({**r["timings"], "fitness": r["fitness"], "stage": r["stage"],
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--task", default="gridworld-easy")
+    ap.add_argument("--cpu", action="store_true", help="the CPU flag sets")
     args = ap.parse_args()
-    for name, flags in FLAGSETS.items():
+    first = None
+    for name, flags in (CPU_FLAGSETS if args.cpu else FLAGSETS).items():
         env = {**os.environ, "XLA_FLAGS": (os.environ.get("XLA_FLAGS", "") + " " + flags).strip()}
-        out = subprocess.run([sys.executable, "-c", CHILD, args.task, BENCH], env=env,
-                             capture_output=True, text=True)
+        with tempfile.TemporaryDirectory() as cache:  # no row compiles from another's cache
+            env["JAX_COMPILATION_CACHE_DIR"] = cache
+            out = subprocess.run([sys.executable, "-c", CHILD, args.task, BENCH], env=env,
+                                 capture_output=True, text=True)
         line = out.stdout.strip().splitlines()[-1] if out.stdout.strip() else out.stderr[-500:]
         try:
             t = json.loads(line)
             print(f"{name:28s} check {t['check_s']:5.1f}  compile {t['compile_s']:5.1f}  run "
                   f"{t['run_s']:5.1f}  total {t['total_s']:5.1f}  process {t['process_s']:5.1f}  "
                   f"success {t['fitness']:.2f} ({t['stage']})", flush=True)
+            first = first or t
+            print(f"{'':28s} compile x{t['compile_s'] / first['compile_s']:.2f}  run "
+                  f"x{t['run_s'] / first['run_s']:.2f} of the first row", flush=True)
         except (json.JSONDecodeError, KeyError):
             print(f"{name:28s} failed: {line}", flush=True)
 

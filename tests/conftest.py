@@ -8,6 +8,13 @@ import pytest
 
 # Tests run on the CPU with small budgets; keep XLA from grabbing every core's worth of threads.
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
+# Most tests are compile-bound: LLVM at level 1 (of 3) compiles XLA's CPU code faster, and
+# runs it about as fast (level 0 ran the MJX step 8x slower; results/README.md, "XLA's
+# optimisation level in the tests"). Set before JAX starts, here and in every worker and
+# node the tests start (they inherit it); a level of the caller's own wins (XLA keeps the
+# last).
+os.environ["XLA_FLAGS"] = " ".join(
+    ["--xla_backend_optimization_level=1", os.environ.get("XLA_FLAGS", "")]).strip()
 sys.path.insert(0, os.path.dirname(__file__))  # sandbox job helpers for the worker processes
 # Many tests train the same default interfaces: XLA's persistent cache (inherited by the
 # sandboxed workers and node processes) compiles each graph once per session.
