@@ -23,8 +23,11 @@
 # TASK (go1-push), RUN (results/runs/go1-push-robot, relative to .mjdev/), WORKERS (2),
 # OBSERVE (robot), LEASE (/tmp/limen-lease: another folder runs a second evolution on the
 # same card, its calls then name it too) and DEADLINE (1700 s: the evolution's own limit,
-# just under the 30 minutes a machine is held) come from the environment. `wait` and `stop` exit 3 on a machine where no
-# evolution was started (a fresh one): then rebuild the bundle and `start` again.
+# just under the 30 minutes a machine is held) come from the environment. `wait` and
+# `stop` exit 3 on a machine where no evolution was started (a fresh one): then rebuild
+# the bundle and `start` again. A session with one call left may start and stop in it:
+#   ... start $OUT/start 5 12 [args...]; \
+#     bash /tmp/limen-lease/tree/bench/device_robot_lease.sh stop $OUT 540
 set -uo pipefail
 here=${LEASE:-/tmp/limen-lease}  # the evolution's home on the device, outside the synced tree
 if [ $# -lt 3 ]; then

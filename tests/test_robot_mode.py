@@ -494,8 +494,8 @@ def test_a_robot_run_seeded_from_a_sim_run_opens_with_its_best_carried_over(tmp_
     assert saved["seed_from"] == str(tmp_path / "sim") and saved["seed_n"] == 2
     # resumed past its seeds (on another machine, say), the run no longer reads the source
     shutil.rmtree(tmp_path / "sim")
-    again = Evolution(Settings.of_run(RunStore(tmp_path / "robot")),
-                      RunStore(tmp_path / "robot"))
+    store = RunStore(tmp_path / "robot")
+    again = Evolution(Settings.of_run(store), store)
     again.resume()
     fourth, failed = again.propose(4)
     assert failed is None and fourth["mutator"] == "offline"
