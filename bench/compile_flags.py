@@ -3,6 +3,7 @@ each with an empty compile cache, and each row's compile and run time over the f
 
     python bench/compile_flags.py [--task gridworld-easy]          # the GPU flag sets
     JAX_PLATFORMS=cpu python bench/compile_flags.py --cpu [--task reacher-reach]
+        [--default --seeds 1]   # the task's default interface, one seed, no cascade cut
 """
 
 import argparse
@@ -33,11 +34,17 @@ t0 = time.perf_counter()
 sys.path.insert(0, sys.argv[2])
 from limen.training.evaluate import evaluate_interface
 from limen.task import load_task
+from limen.safety.program import Interface
 from limen.training import cpu_linalg
 from offline_chain import offline_chain
 cpu_linalg.install()
 task = load_task(sys.argv[1])
-r = evaluate_interface(task, offline_chain(task, 6)[-1])
+budget = task.budget
+if sys.argv[4] != "0":
+    budget = budget._replace(seeds=int(sys.argv[4]), cascade_threshold=0.0)
+iface = (Interface(task.default_observation, task.default_reward) if sys.argv[3] == "default"
+         else offline_chain(task, 6)[-1])
+r = evaluate_interface(task, iface, budget)
 print(json.dumps({**r["timings"], "fitness": r["fitness"], "stage": r["stage"],
                   "process_s": time.perf_counter() - t0}))
 """
@@ -47,14 +54,19 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--task", default="gridworld-easy")
     ap.add_argument("--cpu", action="store_true", help="the CPU flag sets")
+    ap.add_argument("--default", action="store_true",
+                    help="the task's default interface (else the offline chain's sixth)")
+    ap.add_argument("--seeds", type=int, default=0,
+                    help="seeds, with no cascade cut (0: the task's budget as it is)")
     args = ap.parse_args()
     first = None
     for name, flags in (CPU_FLAGSETS if args.cpu else FLAGSETS).items():
         env = {**os.environ, "XLA_FLAGS": (os.environ.get("XLA_FLAGS", "") + " " + flags).strip()}
         with tempfile.TemporaryDirectory() as cache:  # no row compiles from another's cache
             env["JAX_COMPILATION_CACHE_DIR"] = cache
-            out = subprocess.run([sys.executable, "-c", CHILD, args.task, BENCH], env=env,
-                                 capture_output=True, text=True)
+            out = subprocess.run([sys.executable, "-c", CHILD, args.task, BENCH,
+                                  "default" if args.default else "chain", str(args.seeds)],
+                                 env=env, capture_output=True, text=True)
         line = out.stdout.strip().splitlines()[-1] if out.stdout.strip() else out.stderr[-500:]
         try:
             t = json.loads(line)
