@@ -123,6 +123,22 @@ def test_fifty_offline_proposals_in_robot_mode_read_only_sensors_and_pass(case):
     assert len(seen) >= 6  # the proposals do explore the sensor features
 
 
+def test_the_checks_sense_the_sample_once_and_see_what_training_sees(go1_case):
+    """run_checks compiles φ alone on states sensed once per task (the sensor model costs
+    more to compile than a φ): the same values as φ∘sense, the form the trainer compiles."""
+    from limen.safety.program import observed_on
+
+    task, trans = go1_case
+    states = trans[0]
+    checked = _trace(task, task.default_observation, trans)
+    observe, seen = observed_on(checked, states)
+    assert observe is checked.reads and isinstance(seen, Sensed)
+    np.testing.assert_allclose(jax.vmap(observe)(seen), jax.vmap(checked.get_observation)(states),
+                               rtol=1e-5, atol=1e-6)  # float32 rounding, fused or not
+    other = _trace(task, _phi('state.sensors["gyro"]'), trans)
+    assert observed_on(other, states)[1] is seen  # sensed once, not per candidate
+
+
 def _fake_state(n_joints=12):
     """A go1-shaped state whose every true reading is zero, for the sensor model alone."""
     from limen.authoring.mujoco_state import Data, State

@@ -5,7 +5,7 @@ from __future__ import annotations
 import jax
 import numpy as np
 
-from limen.safety.program import Interface, Rejected, check_interface
+from limen.safety.program import Interface, Rejected, check_interface, observed_on
 
 # The other half of a one-sided probe: a hint's feature is checked with a reward that
 # cannot fail, and a term with such an observation, so a finding names one hint only.
@@ -37,7 +37,8 @@ def checked(interface: Interface, task, transitions):
 def values(program, transitions) -> tuple[np.ndarray, np.ndarray]:
     """φ on every sampled state and R on every sampled transition."""
     states, actions, next_states = transitions
-    obs = jax.jit(jax.vmap(program.get_observation))(states)
+    observe, seen = observed_on(program, states)
+    obs = jax.jit(jax.vmap(observe))(seen)
     reward = jax.jit(jax.vmap(program.compute_reward))(states, actions, next_states)
     return np.asarray(obs, np.float64), np.asarray(reward, np.float64)
 

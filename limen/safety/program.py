@@ -195,6 +195,11 @@ class Checked:
     obs_dim: int
     reward_nodes: int
     notes: list = field(default_factory=list)
+    # Robot mode: get_observation is ``reads(sense(state))``. The checks sense the sampled
+    # states once per task (:func:`sensed_states`) and compile ``reads`` alone: the sensor
+    # model's noise costs more to compile than most φs (1.3 s of a 1.4 s go1 check, CPU).
+    sense: object = None
+    reads: object = None
 
 
 class _SimOnlyAccess(Exception):
@@ -297,13 +302,41 @@ def trace_interface(interface: Interface, constants: dict, transitions, sense=No
             or rew.dtype == jnp.bool_):
         raise Rejected("shape", f"compute_reward returned dtype {rew.dtype}; return float32")
 
+    def reads(seen):
+        return obs_fn(seen).astype(jnp.float32)
+
     def observe(state):
-        return obs_fn(view(state)).astype(jnp.float32)
+        return reads(view(state))
 
     def reward(state, action, next_state):
         return jnp.reshape(rew_fn(state, action, next_state), ()).astype(jnp.float32)
 
-    return Checked(observe, reward, int(obs.shape[0]), reward_node_count(interface.reward), notes)
+    return Checked(observe, reward, int(obs.shape[0]), reward_node_count(interface.reward), notes,
+                   sense, reads if sense else None)
+
+
+_SENSED: dict = {}  # (id(sense), id(states)) -> (sense, states, what sense reads in them)
+
+
+def observed_on(checked: Checked, states):
+    """(f, inputs) with ``vmap(f)(inputs)`` the values of ``vmap(checked.get_observation)``
+    on ``states``: in robot mode the φ alone on the states sensed once."""
+    if checked.sense is None:
+        return checked.get_observation, states
+    return checked.reads, sensed_states(checked.sense, states)
+
+
+def sensed_states(sense, states):
+    """``jax.vmap(sense)(states)``, computed once per sense function and batch of states
+    (both kept alive beside the result, so their ids stay theirs)."""
+    import jax
+
+    key = (id(sense), id(states))
+    if key not in _SENSED:
+        if len(_SENSED) >= 8:  # a worker checks one task; a test process, a few
+            _SENSED.pop(next(iter(_SENSED)))
+        _SENSED[key] = (sense, states, jax.jit(jax.vmap(sense))(states))
+    return _SENSED[key][2]
 
 
 def run_checks(checked: Checked, states, actions, next_states) -> list[str]:
@@ -314,10 +347,11 @@ def run_checks(checked: Checked, states, actions, next_states) -> list[str]:
     import jax
     import numpy as np
 
-    both = jax.jit(lambda s, a, n: (jax.vmap(checked.get_observation)(s),
-                                    jax.vmap(checked.compute_reward)(s, a, n)))
+    observe, seen = observed_on(checked, states)
+    both = jax.jit(lambda o, s, a, n: (jax.vmap(observe)(o),
+                                       jax.vmap(checked.compute_reward)(s, a, n)))
     try:
-        batch_obs, batch_rew = both(states, actions, next_states)
+        batch_obs, batch_rew = both(seen, states, actions, next_states)
     except Exception as e:
         raise _explain_trace_error(e, "the interface under jax.jit(jax.vmap(...))") from None
     batch_obs, batch_rew = np.asarray(batch_obs, np.float64), np.asarray(batch_rew, np.float64)
