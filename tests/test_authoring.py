@@ -207,3 +207,24 @@ def test_an_info_entry_missing_from_raw_fields_is_named():
         max_steps=5, raw_fields=INFO_FIELDS, step_success=None, budget=None)
     with pytest.raises(ValueError, match="oops"):
         task.reset(jax.random.key(0))
+
+
+def test_mjx_loads_without_warp_and_prints_nothing_unless_asked():
+    """LIMEN's tasks run MJX's JAX backend: a process that imports MJX through
+    require_mujoco skips NVIDIA Warp (seconds of import) unless LIMEN_MJX_WARP=1."""
+    import importlib.util
+    import os
+    import subprocess
+    import sys
+
+    probe = ("import sys\nfrom limen.authoring.mujoco_assets import require_mujoco\n"
+             "require_mujoco()\nprint('warp' in sys.modules)\n")
+    env = {k: v for k, v in os.environ.items() if k != "LIMEN_MJX_WARP"}
+    r = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0 and r.stdout == "False\n", r.stdout + r.stderr  # no notice either
+    if importlib.util.find_spec("warp") is None:
+        return  # the warp half needs warp-lang (installed with playground)
+    r = subprocess.run([sys.executable, "-c", probe], env={**env, "LIMEN_MJX_WARP": "1"},
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and r.stdout.splitlines()[-1] == "True", r.stdout + r.stderr

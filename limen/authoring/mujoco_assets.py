@@ -10,24 +10,47 @@ XMLs first, then the menagerie's), so the models are Playground's.
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
+import io
 import os
+import sys
 from pathlib import Path
 
 INSTALL_HINT = ("pip install 'limen[mujoco]' (mujoco, mujoco-mjx, playground, "
                 "envpool-assets-mujoco-large)")
 MENAGERIE_ENV = "LIMEN_MENAGERIE"  # a folder holding unitree_go1/ and franka_emika_panda/
 PLAYGROUND_ENV = "LIMEN_PLAYGROUND"  # a copy of mujoco_playground/_src's XML folders
+# "1": let MJX import NVIDIA Warp (playground depends on warp-lang) for its warp backend.
+# LIMEN's tasks run MJX's JAX backend, and importing Warp and MJX's copy of MuJoCo Warp
+# added 4-8 s to every process that imports MJX on the 2-core CPU (results/README.md).
+WARP_ENV = "LIMEN_MJX_WARP"
 
 
 def require_mujoco():
     """Import mujoco and MJX, or fail saying what to install."""
     try:
         import mujoco
+        if "mujoco.mjx" not in sys.modules:
+            _import_mjx()
         from mujoco import mjx
     except ImportError as e:
         raise ImportError(f"the MuJoCo tasks need {INSTALL_HINT}; missing: {e.name}") from e
     return mujoco, mjx
+
+
+def _import_mjx() -> None:
+    """MJX's first import, without Warp unless ``LIMEN_MJX_WARP=1``, and without the notice
+    MJX prints to stdout when Warp is missing (stdout may be a --json answer)."""
+    block = os.environ.get(WARP_ENV) != "1" and "warp" not in sys.modules
+    if block:
+        sys.modules["warp"] = None  # `import warp` raises ImportError, which MJX expects
+    try:
+        with contextlib.redirect_stdout(io.StringIO()):
+            import mujoco.mjx  # noqa: F401
+    finally:
+        if block and sys.modules.get("warp", 0) is None:
+            del sys.modules["warp"]  # a later `import warp` of the user's own still works
 
 
 def _package_dir(name: str, pip_name: str) -> Path:
