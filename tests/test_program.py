@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from limen.training.evaluate import check, sample_transitions
+from limen.training.evaluate import _transitions, check, sample_transitions
 from limen.safety.program import Interface, Rejected, combine, reward_node_count
 
 GOOD_REWARD = """
@@ -139,10 +139,11 @@ def test_default_observation_is_xminigrid_7x7_view(easy, hard):
     from xminigrid.core.observation import transparent_field_of_view
 
     for task in (easy, hard):
-        states, actions, nexts = sample_transitions(task, envs=4, steps=12, seed=3)
         c = check(task, Interface(task.default_observation, task.default_reward))
-        ours = np.asarray(jax.vmap(c.get_observation)(nexts))
-        theirs = np.asarray(jax.vmap(lambda s: transparent_field_of_view(s.grid, s.agent, 7, 7))(nexts))
+        nexts = _transitions(task)[2]  # the states the check ran on (jitted: eager vmap is slow)
+        ours = np.asarray(jax.jit(jax.vmap(c.get_observation))(nexts))
+        theirs = np.asarray(jax.jit(jax.vmap(
+            lambda s: transparent_field_of_view(s.grid, s.agent, 7, 7)))(nexts))
         expected = np.concatenate([theirs[..., 0].reshape(len(theirs), -1) / 12.0,
                                    theirs[..., 1].reshape(len(theirs), -1) / 11.0], axis=1)
         assert c.obs_dim == 98
@@ -164,3 +165,31 @@ def test_combine_keeps_each_programs_helpers(easy):
     np.testing.assert_allclose(jax.vmap(joined.compute_reward)(states, actions, nexts),
                                jax.vmap(separate.compute_reward)(states, actions, nexts))
     assert joined.obs_dim == 2
+
+
+def test_checks_together_give_each_programs_own_verdict(easy):
+    """check-task's one compile for many programs: each verdict is the one run_checks
+    gives that program alone (notes, or the Rejected naming its stage)."""
+    from limen.safety.program import run_checks, run_checks_together, trace_interface
+    from limen.training.evaluate import _transitions
+
+    def phi(expr):
+        return f"import jax.numpy as jnp\ndef get_observation(state):\n    return {expr}\n"
+
+    reward = "def compute_reward(state, action, next_state):\n    return 0.0\n"
+    trans = _transitions(easy)
+    programs = [trace_interface(Interface(phi(e), reward), easy.constants, lambda: trans)
+                for e in ("state.agent.position.astype(jnp.float32)",
+                          "jnp.log(state.agent.position.astype(jnp.float32) - 100.0)",
+                          "state.agent.position.astype(jnp.float32) * 1e5")]
+    together = run_checks_together(programs, *trans)
+    assert together[0] == [] and "reach" in together[2][0]
+    assert isinstance(together[1], Rejected) and together[1].stage == "finite"
+    alone = []
+    for p in programs:
+        try:
+            alone.append(run_checks(p, *trans))
+        except Rejected as e:
+            alone.append(e)
+    assert together[0] == alone[0] and together[2] == alone[2]
+    assert together[1].message == alone[1].message

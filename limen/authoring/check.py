@@ -129,14 +129,18 @@ def check_robot(report, task, transitions) -> None:
     library = LIBRARIES.get(task.family)
     if library is None or not robot.offline:
         return
-    from limen.authoring.check_programs import ZERO_REWARD
+    from limen.authoring.check_programs import ZERO_REWARD, checked_many
+    rendered = {}  # name -> source, or the rendering's failure
     for name in library.feature_names(robot.offline):
         try:
-            source = library.render({"obs": [name], "reward": {}}, robot.offline)
+            rendered[name] = Interface(library.render({"obs": [name], "reward": {}},
+                                                      robot.offline), ZERO_REWARD)
         except Exception as e:
-            report.add("robot", name, "robot_features", "fail", f"rendering failed: {e}")
-            continue
-        program, why = checked(Interface(source, ZERO_REWARD), robot, sensed)
+            rendered[name] = f"rendering failed: {e}"
+    todo = [n for n, x in rendered.items() if isinstance(x, Interface)]
+    results = dict(zip(todo, checked_many([rendered[n] for n in todo], robot, sensed)))
+    for name, x in rendered.items():
+        program, why = results.get(name, (None, x))
         report.add("robot", name, "robot_features", "ok" if program else "fail",
                    why or "a sensor feature")
     check_port_table(report, task, robot)

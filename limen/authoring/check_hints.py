@@ -4,7 +4,9 @@ gene library can render, the hints' default genome against the default interface
 
 Each feature is rendered alone into a φ and checked with a reward that cannot fail, each
 term alone into an R with such a φ, so a broken hint is a finding naming that hint and
-that field, never an exception and never another hint's fault.
+that field, never an exception and never another hint's fault. The features (and the
+terms) are compiled together, in one graph, and each judged on its own values; a joint
+compile that fails falls back to one compile each (``run_checks_together``).
 """
 
 from __future__ import annotations
@@ -13,8 +15,8 @@ import json
 import math
 import re
 
-from limen.authoring.check_programs import (ZERO_OBSERVATION, ZERO_REWARD, checked, difference,
-                                            values)
+from limen.authoring.check_programs import (ZERO_OBSERVATION, ZERO_REWARD, checked,
+                                            checked_many, difference, values)
 from limen.mutators.offline import LIBRARIES
 from limen.safety.program import Interface
 
@@ -85,8 +87,32 @@ def _declared(hints: dict, table: str, name: str):
 def check_features(report, task, library, transitions) -> None:
     hints = task.offline
     _check_helpers(report, task, library, transitions)
-    for name in _names(report, "features", library.feature_names, hints):
-        _check_feature(report, task, library, transitions, name)
+    names = _names(report, "features", library.feature_names, hints)
+    plans = [_feature_plan(library, hints, name) for name in names]
+    results = _check_rendered([p[1] for p in plans], lambda src: Interface(src, ZERO_REWARD),
+                              task, transitions)
+    for name, (size, _, failure), (program, why) in zip(names, plans, results):
+        if failure is not None:
+            report.add("features", name, *failure)
+        elif program is None:
+            report.add("features", name, "expression", "fail", why)
+        elif size is not None and program.obs_dim != size:
+            report.add("features", name, "size", "fail",
+                       f"declared {size} values, renders {program.obs_dim} on real states")
+        else:
+            report.add("features", name, "expression", "ok", f"{program.obs_dim} values")
+            _notes(report, "features", name, program)
+
+
+def _check_rendered(sources: list, interface, task, transitions) -> list:
+    """(program, why) per source (None: nothing to check), the checks of all in one
+    compile (checked_many)."""
+    todo = [i for i, src in enumerate(sources) if src is not None]
+    done = checked_many([interface(sources[i]) for i in todo], task, transitions)
+    out = [(None, None)] * len(sources)
+    for i, result in zip(todo, done):
+        out[i] = result
+    return out
 
 
 def _check_helpers(report, task, library, transitions) -> None:
@@ -100,28 +126,19 @@ def _check_helpers(report, task, library, transitions) -> None:
         report.add("features", "helpers", "helpers", "fail", why)
 
 
-def _check_feature(report, task, library, transitions, name: str) -> None:
+def _feature_plan(library, hints, name: str):
+    """(declared size or None, rendered source or None, None or the failure to report as
+    (field, "fail", why))."""
     try:
-        spec = _declared(task.offline, "features", name)
+        spec = _declared(hints, "features", name)
         size = None if spec is None else spec[0]
         if spec is not None and (not isinstance(size, int) or isinstance(size, bool)
                                  or size < 1):
             raise _BadField("size", f"{size!r}: declare a whole number of values >= 1")
     except ValueError as e:  # _BadField, or a spec that is no (size, expression) pair
-        report.add("features", name, getattr(e, "field", "spec"), "fail", str(e))
-        return
-    source, why = _render(library, {"obs": [name], "reward": {}}, task.offline)
-    program = None
-    if source is not None:
-        program, why = checked(Interface(source, ZERO_REWARD), task, transitions)
-    if program is None:
-        report.add("features", name, "expression", "fail", why)
-    elif size is not None and program.obs_dim != size:
-        report.add("features", name, "size", "fail",
-                   f"declared {size} values, renders {program.obs_dim} on real states")
-    else:
-        report.add("features", name, "expression", "ok", f"{program.obs_dim} values")
-        _notes(report, "features", name, program)
+        return None, None, (getattr(e, "field", "spec"), "fail", str(e))
+    source, why = _render(library, {"obs": [name], "reward": {}}, hints)
+    return size, source, None if source is not None else ("expression", "fail", why)
 
 
 def _notes(report, section: str, name: str, program) -> None:
@@ -133,8 +150,18 @@ def _notes(report, section: str, name: str, program) -> None:
 
 
 def check_terms(report, task, library, transitions) -> None:
-    for name, weight in _term_names(report, task.offline, library).items():
-        _check_term(report, task, library, transitions, name, weight)
+    terms = _term_names(report, task.offline, library)
+    plans = [_term_plan(library, task.offline, name, weight) for name, weight in terms.items()]
+    results = _check_rendered([p[2] for p in plans],
+                              lambda src: Interface(ZERO_OBSERVATION, src), task, transitions)
+    for name, (weight, field, _, failure), (program, why) in zip(terms, plans, results):
+        if failure is not None:
+            report.add("terms", name, *failure)
+        elif program is None:
+            report.add("terms", name, field, "fail", why)
+        else:
+            report.add("terms", name, field, "ok", f"weight {weight:g}")
+            _notes(report, "terms", name, program)
 
 
 def _term_names(report, hints, library) -> dict:
@@ -168,21 +195,15 @@ def _term_spec(hints: dict, name: str, weight):
     return float(w), "expression"
 
 
-def _check_term(report, task, library, transitions, name: str, weight) -> None:
+def _term_plan(library, hints, name: str, weight):
+    """(weight, field, rendered source or None, None or the failure as (field, "fail",
+    why))."""
     try:
-        weight, field = _term_spec(task.offline, name, weight)
+        weight, field = _term_spec(hints, name, weight)
     except ValueError as e:  # _BadField, or a spec that is no (weight, expression) pair
-        report.add("terms", name, getattr(e, "field", "spec"), "fail", str(e))
-        return
-    source, why = _render(library, {"obs": [], "reward": {name: weight}}, task.offline)
-    program = None
-    if source is not None:
-        program, why = checked(Interface(ZERO_OBSERVATION, source), task, transitions)
-    if program is None:
-        report.add("terms", name, field, "fail", why)
-        return
-    report.add("terms", name, field, "ok", f"weight {weight:g}")
-    _notes(report, "terms", name, program)
+        return weight, None, None, (getattr(e, "field", "spec"), "fail", str(e))
+    source, why = _render(library, {"obs": [], "reward": {name: weight}}, hints)
+    return weight, field, source, None if source is not None else (field, "fail", why)
 
 
 # ---------------------------------------------------------------- default genome

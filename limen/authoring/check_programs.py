@@ -5,7 +5,8 @@ from __future__ import annotations
 import jax
 import numpy as np
 
-from limen.safety.program import Interface, Rejected, check_interface, observed_on
+from limen.safety.program import (Interface, Rejected, check_interface, observed_on,
+                                  run_checks_together, trace_interface)
 
 # The other half of a one-sided probe: a hint's feature is checked with a reward that
 # cannot fail, and a term with such an observation, so a finding names one hint only.
@@ -32,6 +33,25 @@ def checked(interface: Interface, task, transitions):
                                task.sensors), None
     except Rejected as e:
         return None, f"[{e.stage}] {e.message}"
+
+
+def checked_many(interfaces: list, task, transitions) -> list:
+    """:func:`checked` for each interface, their jit and finite stages in one compile."""
+    out, traced = [], []
+    for interface in interfaces:
+        try:
+            out.append(trace_interface(interface, task.constants, lambda: transitions,
+                                       task.sense, task.sensors))
+            traced.append(len(out) - 1)
+        except Rejected as e:
+            out.append(f"[{e.stage}] {e.message}")
+    verdicts = run_checks_together([out[i] for i in traced], *transitions) if traced else []
+    for i, verdict in zip(traced, verdicts):
+        if isinstance(verdict, Rejected):
+            out[i] = f"[{verdict.stage}] {verdict.message}"
+        else:
+            out[i].notes += verdict
+    return [(None, x) if isinstance(x, str) else (x, None) for x in out]
 
 
 def values(program, transitions) -> tuple[np.ndarray, np.ndarray]:

@@ -345,7 +345,6 @@ def run_checks(checked: Checked, states, actions, next_states) -> list[str]:
     Returns notes (warnings that do not reject). Safe to run beside the trainer's compile.
     """
     import jax
-    import numpy as np
 
     observe, seen = observed_on(checked, states)
     both = jax.jit(lambda o, s, a, n: (jax.vmap(observe)(o),
@@ -354,6 +353,13 @@ def run_checks(checked: Checked, states, actions, next_states) -> list[str]:
         batch_obs, batch_rew = both(seen, states, actions, next_states)
     except Exception as e:
         raise _explain_trace_error(e, "the interface under jax.jit(jax.vmap(...))") from None
+    return _verdict(batch_obs, batch_rew)
+
+
+def _verdict(batch_obs, batch_rew) -> list[str]:
+    """Stage finite on φ's and R's values over the sample: the notes, or Rejected."""
+    import numpy as np
+
     batch_obs, batch_rew = np.asarray(batch_obs, np.float64), np.asarray(batch_rew, np.float64)
     if not np.all(np.isfinite(batch_obs)):
         bad = np.unique(np.nonzero(~np.isfinite(batch_obs))[1])[:8].tolist()
@@ -366,6 +372,34 @@ def run_checks(checked: Checked, states, actions, next_states) -> list[str]:
         return [f"observation values reach {np.max(np.abs(batch_obs)):.3g}; scale features "
                 "to about [-1, 1]"]
     return []
+
+
+def run_checks_together(checkeds: list, states, actions, next_states) -> list:
+    """:func:`run_checks` on many programs of one task in a single compile (check-task
+    checks one φ per hint feature: 2.5-4x faster than a compile each on gridworld-hard's
+    34). Per program, in order: its notes, or the :class:`Rejected`. Where the joint
+    compile fails, each program is compiled alone, so a failure names its own program."""
+    import jax
+
+    jobs = [observed_on(c, states) for c in checkeds]
+    inputs = list({id(seen): seen for _, seen in jobs}.values())  # states, or sensed once
+    where = [next(i for i, x in enumerate(inputs) if x is seen) for _, seen in jobs]
+
+    def every(ins, s, a, n):
+        return [(jax.vmap(observe)(ins[w]), jax.vmap(c.compute_reward)(s, a, n))
+                for (observe, _), w, c in zip(jobs, where, checkeds)]
+    try:
+        values = jax.jit(every)(inputs, states, actions, next_states)
+    except Exception:
+        values = None
+    out = []
+    for i, c in enumerate(checkeds):
+        try:
+            out.append(_verdict(*values[i]) if values is not None
+                       else run_checks(c, states, actions, next_states))
+        except Rejected as e:
+            out.append(e)
+    return out
 
 
 def check_interface(interface: Interface, constants: dict, transitions, sense=None,
