@@ -4,6 +4,7 @@ each with an empty compile cache, and each row's compile and run time over the f
     python bench/compile_flags.py [--task gridworld-easy]          # the GPU flag sets
     JAX_PLATFORMS=cpu python bench/compile_flags.py --cpu [--task reacher-reach]
         [--default --seeds 1]   # the task's default interface, one seed, no cascade cut
+        [--sets cpu-opt1,cpu-opt1-classic-emitters]   # these rows only, in this order
 """
 
 import argparse
@@ -26,6 +27,11 @@ CPU_FLAGSETS = {
     "xla-default": "",
     "cpu-opt1": "--xla_backend_optimization_level=1",
     "cpu-opt0": "--xla_backend_optimization_level=0",
+    "cpu-opt1-classic-emitters": "--xla_backend_optimization_level=1 "
+                                 "--xla_cpu_use_fusion_emitters=false",
+    "cpu-opt1-classic-no-region": "--xla_backend_optimization_level=1 "
+                                  "--xla_cpu_use_fusion_emitters=false "
+                                  "--xla_cpu_copy_insertion_use_region_analysis=false",
 }
 
 CHILD = r"""
@@ -58,9 +64,12 @@ def main():
                     help="the task's default interface (else the offline chain's sixth)")
     ap.add_argument("--seeds", type=int, default=0,
                     help="seeds, with no cascade cut (0: the task's budget as it is)")
+    ap.add_argument("--sets", default="", help="comma-separated flag set names (all if empty)")
     args = ap.parse_args()
     first = None
-    for name, flags in (CPU_FLAGSETS if args.cpu else FLAGSETS).items():
+    sets = CPU_FLAGSETS if args.cpu else FLAGSETS
+    wanted = args.sets.split(",") if args.sets else list(sets)
+    for name, flags in ((n, sets[n]) for n in wanted):
         env = {**os.environ, "XLA_FLAGS": (os.environ.get("XLA_FLAGS", "") + " " + flags).strip()}
         with tempfile.TemporaryDirectory() as cache:  # no row compiles from another's cache
             env["JAX_COMPILATION_CACHE_DIR"] = cache

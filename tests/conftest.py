@@ -9,12 +9,15 @@ import pytest
 # Tests run on the CPU with small budgets; keep XLA from grabbing every core's worth of threads.
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 # Most tests are compile-bound: LLVM at level 1 (of 3) compiles XLA's CPU code faster, and
-# runs it about as fast (level 0 ran the MJX step 8x slower; results/README.md, "XLA's
-# optimisation level in the tests"). Set before JAX starts, here and in every worker and
-# node the tests start (they inherit it); a level of the caller's own wins (XLA keeps the
-# last).
+# runs it about as fast (level 0 ran the MJX step 8x slower), and XLA's classic CPU
+# emitters compile a third faster again where the new fusion emitters run a candidate's
+# full budget faster: on seven of the heaviest test files, 1232 s against 1532 s
+# (results/README.md, "XLA's CPU flags in the tests"). Set before JAX starts, here and in
+# every worker and node the tests start (they inherit them); the caller's own flags win
+# (XLA keeps the last). The main job (./run.sh) keeps XLA's defaults.
 os.environ["XLA_FLAGS"] = " ".join(
-    ["--xla_backend_optimization_level=1", os.environ.get("XLA_FLAGS", "")]).strip()
+    ["--xla_backend_optimization_level=1", "--xla_cpu_use_fusion_emitters=false",
+     os.environ.get("XLA_FLAGS", "")]).strip()
 sys.path.insert(0, os.path.dirname(__file__))  # sandbox job helpers for the worker processes
 # Many tests train the same default interfaces: XLA's persistent cache (inherited by the
 # sandboxed workers and node processes) compiles each graph once per session.

@@ -144,9 +144,12 @@ def test_the_batch_stops_a_genome_at_the_cascade_while_the_others_go_on(tmp_path
     settings = Settings(task="gridworld-easy", iterations=4, budget=LEARN, seconds=600,
                         memory_mb=6000, batch=2)
     wide = {"obs": ["seen7", "view7"], "reward": {"sparse": 1.0}}  # 245 values: over 192
+    # The seeing genome paid by success alone: with the approach term, SEEING's curve can
+    # peak and collapse before the cascade reads it (0.91, 0.83 at chunk 1, then 0.25,
+    # 0.12, under XLA's classic CPU emitters), a reward hack our PPO finds; this one holds.
+    steady = {**SEEING, "reward": {"sparse": 1.0}}
     evo = Evolution(settings, RunStore(tmp_path / "run"),
-                    mutator=_Genomes([SEEING, BLIND, {**SEEING, "reward": {"sparse": 1.0}},
-                                      wide]),
+                    mutator=_Genomes([steady, BLIND, SEEING, wide]),
                     on_event=lambda kind, **d: events.append((kind, d)))
     evo.run()
     by_id = {r["id"]: r for r in RunStore(tmp_path / "run").load()}
