@@ -130,19 +130,20 @@ def check_robot(report, task, transitions) -> None:
     if library is None or not robot.offline:
         return
     from limen.authoring.check_programs import ZERO_REWARD, checked_many
-    rendered = {}  # name -> source, or the rendering's failure
-    for name in library.feature_names(robot.offline):
+    names = list(library.feature_names(robot.offline))
+    probes, failures = [], []  # per feature: the interface to check, or why it has none
+    for name in names:
         try:
-            rendered[name] = Interface(library.render({"obs": [name], "reward": {}},
-                                                      robot.offline), ZERO_REWARD)
+            source = library.render({"obs": [name], "reward": {}}, robot.offline)
+            probes.append(Interface(source, ZERO_REWARD))
+            failures.append(None)
         except Exception as e:
-            rendered[name] = f"rendering failed: {e}"
-    todo = [n for n, x in rendered.items() if isinstance(x, Interface)]
-    results = dict(zip(todo, checked_many([rendered[n] for n in todo], robot, sensed)))
-    for name, x in rendered.items():
-        program, why = results.get(name, (None, x))
+            probes.append(None)
+            failures.append(f"rendering failed: {e}")
+    results = checked_many(probes, robot, sensed)
+    for name, failure, (program, why) in zip(names, failures, results):
         report.add("robot", name, "robot_features", "ok" if program else "fail",
-                   why or "a sensor feature")
+                   failure or why or "a sensor feature")
     check_port_table(report, task, robot)
 
 

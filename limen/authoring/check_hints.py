@@ -89,8 +89,8 @@ def check_features(report, task, library, transitions) -> None:
     _check_helpers(report, task, library, transitions)
     names = _names(report, "features", library.feature_names, hints)
     plans = [_feature_plan(library, hints, name) for name in names]
-    results = _check_rendered([p[1] for p in plans], lambda src: Interface(src, ZERO_REWARD),
-                              task, transitions)
+    results = checked_many([None if src is None else Interface(src, ZERO_REWARD)
+                            for _, src, _ in plans], task, transitions)
     for name, (size, _, failure), (program, why) in zip(names, plans, results):
         if failure is not None:
             report.add("features", name, *failure)
@@ -102,17 +102,6 @@ def check_features(report, task, library, transitions) -> None:
         else:
             report.add("features", name, "expression", "ok", f"{program.obs_dim} values")
             _notes(report, "features", name, program)
-
-
-def _check_rendered(sources: list, interface, task, transitions) -> list:
-    """(program, why) per source (None: nothing to check), the checks of all in one
-    compile (checked_many)."""
-    todo = [i for i, src in enumerate(sources) if src is not None]
-    done = checked_many([interface(sources[i]) for i in todo], task, transitions)
-    out = [(None, None)] * len(sources)
-    for i, result in zip(todo, done):
-        out[i] = result
-    return out
 
 
 def _check_helpers(report, task, library, transitions) -> None:
@@ -152,8 +141,8 @@ def _notes(report, section: str, name: str, program) -> None:
 def check_terms(report, task, library, transitions) -> None:
     terms = _term_names(report, task.offline, library)
     plans = [_term_plan(library, task.offline, name, weight) for name, weight in terms.items()]
-    results = _check_rendered([p[2] for p in plans],
-                              lambda src: Interface(ZERO_OBSERVATION, src), task, transitions)
+    results = checked_many([None if src is None else Interface(ZERO_OBSERVATION, src)
+                            for _, _, src, _ in plans], task, transitions)
     for name, (weight, field, _, failure), (program, why) in zip(terms, plans, results):
         if failure is not None:
             report.add("terms", name, *failure)

@@ -32,26 +32,35 @@ def checked(interface: Interface, task, transitions):
         return check_interface(interface, task.constants, lambda: transitions, task.sense,
                                task.sensors), None
     except Rejected as e:
-        return None, f"[{e.stage}] {e.message}"
+        return None, _why(e)
+
+
+def _why(e: Rejected) -> str:
+    return f"[{e.stage}] {e.message}"
 
 
 def checked_many(interfaces: list, task, transitions) -> list:
-    """:func:`checked` for each interface, their jit and finite stages in one compile."""
-    out, traced = [], []
-    for interface in interfaces:
+    """:func:`checked` for each interface, their jit and finite stages in one compile; a
+    None in ``interfaces`` (nothing to check) gives (None, None)."""
+    out = [None] * len(interfaces)
+    traced = []  # (index, Checked) of the programs that trace
+    for i, interface in enumerate(interfaces):
+        if interface is None:
+            out[i] = (None, None)
+            continue
         try:
-            out.append(trace_interface(interface, task.constants, lambda: transitions,
-                                       task.sense, task.sensors))
-            traced.append(len(out) - 1)
+            traced.append((i, trace_interface(interface, task.constants, lambda: transitions,
+                                              task.sense, task.sensors)))
         except Rejected as e:
-            out.append(f"[{e.stage}] {e.message}")
-    verdicts = run_checks_together([out[i] for i in traced], *transitions) if traced else []
-    for i, verdict in zip(traced, verdicts):
+            out[i] = (None, _why(e))
+    verdicts = run_checks_together([c for _, c in traced], *transitions) if traced else []
+    for (i, program), verdict in zip(traced, verdicts):
         if isinstance(verdict, Rejected):
-            out[i] = f"[{verdict.stage}] {verdict.message}"
+            out[i] = (None, _why(verdict))
         else:
-            out[i].notes += verdict
-    return [(None, x) if isinstance(x, str) else (x, None) for x in out]
+            program.notes += verdict
+            out[i] = (program, None)
+    return out
 
 
 def values(program, transitions) -> tuple[np.ndarray, np.ndarray]:
