@@ -193,3 +193,22 @@ def test_checks_together_give_each_programs_own_verdict(easy):
             alone.append(e)
     assert together[0] == alone[0] and together[2] == alone[2]
     assert together[1].message == alone[1].message
+
+
+def test_checks_together_fall_back_to_one_compile_each_and_name_the_broken_one(easy):
+    """A program that breaks the joint compile is judged alone, as are the others: the
+    good one keeps its verdict, the broken one gets its own rejection."""
+    from limen.safety.program import Checked, run_checks_together, trace_interface
+    from limen.training.evaluate import _transitions
+
+    trans = _transitions(easy)
+    good = trace_interface(Interface(easy.default_observation, easy.default_reward),
+                           easy.constants, lambda: trans)
+
+    def broken(state):
+        raise ValueError("boom")
+
+    bad = Checked(broken, good.compute_reward, 1, 1)
+    together = run_checks_together([good, bad], *trans)
+    assert together[0] == []
+    assert isinstance(together[1], Rejected) and "ValueError: boom" in together[1].message
