@@ -191,22 +191,24 @@ def test_the_critic_reads_the_privileged_state_and_the_exported_actor_does_not(t
     from limen.task import Budget
     from limen.training.config import config_for
     from limen.training.evaluate import check, save_best_policy, with_privileged, _transitions
-    from limen.training.trainer import make_trainer
+    from limen.training.trainer import compile_trainer, make_trainer
 
     task = robot_task(reacher_reach.make())
     checked = check(task, Interface(task.default_observation, task.default_reward))
     observe, extra = with_privileged(task, checked, _transitions(task))
     assert checked.obs_dim == 6 and extra == 6  # robot φ: 6 sensed; privileged: the sim φ
-    budget = Budget(cascade_steps=512, full_steps=512, cascade_threshold=0.0, seeds=1,
-                    num_envs=8, num_steps=16, eval_episodes=2, chunks=1)
+    # The CLI tests' budget below, compiled as a worker compiles a candidate: the graphs
+    # this test compiles are the ones their robot default trains on (XLA's cache serves them).
+    budget = Budget(cascade_steps=1024, full_steps=1024, cascade_threshold=0.0, seeds=1,
+                    num_envs=16, num_steps=16, eval_episodes=4, chunks=1)
     cfg = config_for(task)
     trainer = make_trainer(task, observe, checked.compute_reward, checked.obs_dim, budget, cfg,
                            extra)
-    runner = trainer.init(jax.random.split(jax.random.key(0), 1))
+    _, advance, runner, _ = compile_trainer(trainer, jax.random.split(jax.random.key(0), 1))
     actor, critic = runner.params["actor"][0]["w"], runner.params["critic"][0]["w"]
     assert actor.shape[1] == 6 and critic.shape[1] == 12  # (seeds, inputs, hidden)
     before = np.asarray(critic[0, 6:])
-    runner, _ = trainer.advance(runner)
+    runner, _ = advance(runner)
     after = np.asarray(runner.params["critic"][0]["w"][0, 6:])
     assert not np.allclose(before, after)  # the privileged inputs shape the value
     out = {"per_seed": [0.0]}
