@@ -21,6 +21,16 @@ _BUDGET_KIND = {"cascade_threshold": float, "cascade_metric": str}
 JAX_COMMANDS = ("evolve", "ablate", "eval", "score", "check-task")
 
 
+def _existing(kind: str, test=Path.is_file):
+    """An argparse type for a path that must be there: a typo is an error at parse time,
+    before JAX or the task loads (seconds), and a missing --reward is one, not a traceback."""
+    def check(value: str) -> str:
+        if not test(Path(value)):
+            raise argparse.ArgumentTypeError(f"{kind} not found: {value}")
+        return value
+    return check
+
+
 def _add_budget_flags(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("budget (defaults: the task's own)")
     for name in BUDGET_FLAGS:
@@ -267,6 +277,7 @@ def _print_chunks(**event) -> None:
 
 
 def cmd_eval(args) -> int:
+    path = Path(args.interface)
     from limen.training.evaluate import evaluate_interface, read_at_budget
     from limen.training.hacking import annotate, describe
     from limen.training.config import config_for
@@ -280,10 +291,6 @@ def cmd_eval(args) -> int:
         ppo, preset_budget = _trainer_preset(args.task, args.ppo)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
-        return 2
-    path = Path(args.interface)
-    if not path.is_file():
-        print(f"error: interface file not found: {path}", file=sys.stderr)
         return 2
     try:
         overrides, seed = {**preset_budget, **_budget_overrides(args)}, args.seed
@@ -542,10 +549,6 @@ def cmd_score(args) -> int:
     """Re-score a recorded trajectory (a rosbag2 bag from the ROS bridge) offline."""
     from limen.robot.phi import score
 
-    for path in (args.bag, args.interface):
-        if not Path(path).exists():
-            print(f"error: not found: {path}", file=sys.stderr)
-            return 2
     out = score(args.bag, args.interface, args.task)
     if args.json:
         print(json.dumps(out), file=args.json_out, flush=True)
@@ -559,8 +562,10 @@ def cmd_score(args) -> int:
 
 def _add_score_parser(sub) -> None:
     c = sub.add_parser("score", help="recompute φ, R and success from a recorded bag")
-    c.add_argument("bag", help="rosbag2 directory written by the limen_ros sim node")
-    c.add_argument("--interface", required=True, help="exported interface .py")
+    c.add_argument("bag", type=_existing("bag", Path.exists),
+                   help="rosbag2 directory written by the limen_ros sim node")
+    c.add_argument("--interface", required=True, type=_existing("interface file"),
+                   help="exported interface .py")
     c.add_argument("--task", default=None, help="default: the task named in the bag")
     c.add_argument("--json", action="store_true")
     c.set_defaults(fn=cmd_score)
@@ -658,9 +663,11 @@ def main(argv=None) -> int:
 
     v = sub.add_parser("eval", help="train and score one interface")
     v.add_argument("--task", required=True)
-    v.add_argument("--interface", required=True, help=".py defining get_observation and "
-                                                      "compute_reward (or only the former with --reward)")
-    v.add_argument("--reward", default=None, help="separate .py defining compute_reward")
+    v.add_argument("--interface", required=True, type=_existing("interface file"),
+                   help=".py defining get_observation and compute_reward (or only the former "
+                        "with --reward)")
+    v.add_argument("--reward", default=None, type=_existing("reward file"),
+                   help="separate .py defining compute_reward")
     v.add_argument("--seed", type=int, default=0)
     v.add_argument("--json", action="store_true")
     v.add_argument("--no-sandbox", action="store_true",

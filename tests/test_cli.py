@@ -25,11 +25,16 @@ def test_eval_rejects_with_stage_and_reason(tmp_path):
 
 def test_eval_missing_file_and_unknown_task(tmp_path):
     r = limen("eval", "--task", "gridworld-easy", "--interface", str(tmp_path / "nope.py"))
-    assert r.returncode == 2 and "not found" in r.stderr
+    assert r.returncode == 2 and "interface file not found" in r.stderr
+    r = limen("score", str(tmp_path / "no-bag"), "--interface", str(tmp_path / "nope.py"))
+    assert r.returncode == 2 and "bag not found" in r.stderr
     f = tmp_path / "x.py"
     f.write_text(BAD)
     r = limen("eval", "--task", "no-such-task", "--interface", str(f))
     assert r.returncode == 2 and "gridworld-easy" in r.stderr
+    r = limen("eval", "--task", "gridworld-easy", "--interface", str(f), "--reward",
+              str(tmp_path / "r.py"))  # a missing --reward is an error too, not a traceback
+    assert r.returncode == 2 and "reward file not found" in r.stderr
     r = limen("eval", "--task", "gridworld-easy", "--interface", str(f),
               "--cascade-metric", "train_return")
     assert r.returncode == 2 and "--cascade-metric 'train_return'" in r.stderr
