@@ -129,17 +129,21 @@ def test_loading_a_task_leaves_jax_as_it_is(tmp_path):
 
 
 @pytest.mark.parametrize("command", [
-    ["eval", "--task", "no-such-task", "--interface", "missing.py"],
-    ["score", "missing-bag", "--interface", "missing.py"],
+    ["eval", "--task", "no-such-task", "--interface", "interface.py"],
+    ["score", "empty-bag", "--interface", "interface.py"],
     ["evolve", "--task", "no-such-task", "--out", "run"],
     ["ablate", "--task", "no-such-task", "--out", "ablation", "--configs", "default"],
 ])
 def test_the_commands_that_run_a_task_install_the_lowering(command, tmp_path):
+    # files that are there: a missing one stops the command at parse time, before main
+    # installs anything (and before anything could run)
+    (tmp_path / "interface.py").write_text("")
+    (tmp_path / "empty-bag").mkdir()
     code = ("from limen import cli\n"
             "try:\n"
             f"    cli.main({command!r})\n"
             "except (Exception, SystemExit):\n"
-            "    pass  # stopped at the missing task or file, after main's start\n")
+            "    pass  # stopped at the missing task or the empty bag, after main's start\n")
     assert _fresh_process(code, tmp_path) == 0
 
 
