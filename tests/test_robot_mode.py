@@ -186,6 +186,13 @@ def test_sensor_noise_is_reproducible_from_the_key_and_has_its_declared_statisti
         assert abs(r.mean()) < 5 * np.sqrt(want / r[:, -1].size) + 1e-9, name  # unbiased
 
 
+# The reacher budget of the CLI tests below, and of the critic test, which compiles its
+# graphs first: one budget, so that they share the compiles.
+CLI_BUDGET = {"full_steps": 1024, "cascade_steps": 1024, "num_envs": 16, "num_steps": 16,
+              "chunks": 1, "seeds": 1, "eval_episodes": 4}
+CLI_FLAGS = [f"--{k.replace('_', '-')}={v}" for k, v in CLI_BUDGET.items()]
+
+
 def test_the_critic_reads_the_privileged_state_and_the_exported_actor_does_not(tmp_path):
     from limen.robot.policy import load_policy
     from limen.task import Budget
@@ -197,10 +204,9 @@ def test_the_critic_reads_the_privileged_state_and_the_exported_actor_does_not(t
     checked = check(task, Interface(task.default_observation, task.default_reward))
     observe, extra = with_privileged(task, checked, _transitions(task))
     assert checked.obs_dim == 6 and extra == 6  # robot φ: 6 sensed; privileged: the sim φ
-    # The CLI tests' budget below, compiled as a worker compiles a candidate: the graphs
-    # this test compiles are the ones their robot default trains on (XLA's cache serves them).
-    budget = Budget(cascade_steps=1024, full_steps=1024, cascade_threshold=0.0, seeds=1,
-                    num_envs=16, num_steps=16, eval_episodes=4, chunks=1)
+    # The CLI tests' budget, compiled as a worker compiles a candidate: the graphs this
+    # test compiles are the ones their robot default trains on (XLA's cache serves them).
+    budget = Budget(**CLI_BUDGET, cascade_threshold=0.0)
     cfg = config_for(task)
     trainer = make_trainer(task, observe, checked.compute_reward, checked.obs_dim, budget, cfg,
                            extra)
@@ -226,9 +232,7 @@ def test_evolve_in_robot_mode_records_the_mode_and_evolves_sensor_programs(tmp_p
     out = tmp_path / "run"
     r = subprocess.run([sys.executable, "-m", "limen.cli", "evolve", "--task", "reacher-reach",
                         "--observe", "robot", "--mutator", "offline", "--iterations", "1",
-                        "--full-steps", "1024", "--cascade-steps", "1024", "--num-envs", "16",
-                        "--num-steps", "16", "--chunks", "1", "--seeds", "1",
-                        "--eval-episodes", "4", "--seconds", "600", "--out", str(out)],
+                        *CLI_FLAGS, "--seconds", "600", "--out", str(out)],
                        capture_output=True, text=True, timeout=700)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     assert json.loads((out / "run.json").read_text())["observe"] == "robot"
@@ -321,9 +325,7 @@ def test_eval_transfer_rolls_the_policy_out_natively_in_robot_mode(tmp_path):
     r = subprocess.run([sys.executable, "-m", "limen.cli", "eval", "--task", "reacher-reach",
                         "--observe", "robot", "--interface", str(iface), "--transfer", "3",
                         "--policy", str(bundle),
-                        "--full-steps", "1024", "--cascade-steps", "1024", "--num-envs", "16",
-                        "--num-steps", "16", "--chunks", "1", "--seeds", "1",
-                        "--eval-episodes", "4", "--json"],
+                        *CLI_FLAGS, "--json"],
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     result = json.loads(r.stdout)
