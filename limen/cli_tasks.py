@@ -66,11 +66,14 @@ def _share_compile_cache() -> None:
 
     import jax
 
-    from limen.task import worker_env
+    from limen.task import MIN_COMPILE_TIME, worker_env
 
+    env = worker_env(None, {})
+    if MIN_COMPILE_TIME in env:  # not the user's own (JAX read that at import)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs",
+                          float(env[MIN_COMPILE_TIME]))
     if "JAX_COMPILATION_CACHE_DIR" in os.environ:
         return  # JAX read it at import
-    env = worker_env(None, {})
     jax.config.update("jax_compilation_cache_dir", env["JAX_COMPILATION_CACHE_DIR"])
     if "JAX_COMPILATION_CACHE_MAX_SIZE" not in os.environ:
         jax.config.update("jax_compilation_cache_max_size",

@@ -162,7 +162,15 @@ def worker_env(task: Task | None, env: dict | None = None) -> dict:
     if "JAX_COMPILATION_CACHE_DIR" not in env and "JAX_COMPILATION_CACHE_DIR" not in os.environ:
         env["JAX_COMPILATION_CACHE_DIR"] = str(compile_cache_dir())
         env.setdefault("JAX_COMPILATION_CACHE_MAX_SIZE", str(4 << 30))  # LRU beyond 4 GiB
+    # JAX caches only graphs that took over a second to compile; a candidate's init and
+    # evaluation graphs and the check's state sampler take less on a gridworld, so each
+    # worker compiled them anew (results/README.md: 1.35 s against 0.28 s on a cache hit).
+    if MIN_COMPILE_TIME not in env and MIN_COMPILE_TIME not in os.environ:
+        env[MIN_COMPILE_TIME] = "0"
     return env
+
+
+MIN_COMPILE_TIME = "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"
 
 
 # What pyproject.toml installs tasks/ as: a top-level "tasks" would be any project's.

@@ -97,6 +97,12 @@ def test_workers_share_a_compile_cache_unless_one_is_set(monkeypatch, tmp_path, 
     assert worker_env(easy, {"JAX_COMPILATION_CACHE_DIR": "/x"})["JAX_COMPILATION_CACHE_DIR"] == "/x"
     monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", "/y")  # the user's own: inherited as is
     assert "JAX_COMPILATION_CACHE_DIR" not in worker_env(easy)
+    # graphs that compile in under JAX's default second are cached too, unless the user
+    # set the threshold
+    monkeypatch.delenv("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", raising=False)
+    assert worker_env(easy)["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] == "0"
+    monkeypatch.setenv("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "2")
+    assert "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS" not in worker_env(easy)
 
 
 COUNT_CACHE_HITS = """
@@ -112,12 +118,15 @@ print(events.count("/jax/compilation_cache/cache_hits"))
 def test_the_workers_cache_stores_and_serves_entries(monkeypatch, tmp_path, easy):
     # worker_env caps the cache's size, which JAX serves only with filelock installed:
     # without it every read and write failed with a warning and each process compiled anew.
+    # The graph compiles in milliseconds: cached only because worker_env lowers JAX's
+    # one-second threshold.
     import subprocess
     import sys
 
     monkeypatch.delenv("JAX_COMPILATION_CACHE_DIR", raising=False)
+    monkeypatch.delenv("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", raising=False)
     monkeypatch.setenv("LIMEN_CACHE", str(tmp_path))
-    env = {**os.environ, **worker_env(easy), "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
+    env = {**os.environ, **worker_env(easy)}
     assert env["JAX_COMPILATION_CACHE_MAX_SIZE"]
     runs = [subprocess.run([sys.executable, "-c", COUNT_CACHE_HITS], env=env,
                            capture_output=True, text=True, timeout=120) for _ in range(2)]
