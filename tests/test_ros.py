@@ -109,11 +109,19 @@ class Bus:
         self.node = rclpy.create_node("limen_test_bus", context=self.ctx)
         self.exec = SingleThreadedExecutor(context=self.ctx)
         self.exec.add_node(self.node)
-        self.got = {}
+        self.got, self.subs = {}, {}
 
     def listen(self, topic, cls):
         self.got[topic] = []
-        self.node.create_subscription(cls, topic, self.got[topic].append, self.qos)
+        self.subs[topic] = self.node.create_subscription(cls, topic, self.got[topic].append,
+                                                         self.qos)
+
+    def matched(self, topics=(), pubs=(), timeout=30):
+        """Spin until DDS has matched each listened topic to a publisher and each of
+        ``pubs`` to a subscriber: what is sent before that is lost, and discovery now and
+        then takes seconds (phi's first 16 observations of 80 were, once in three runs)."""
+        return self.spin_until(lambda: all(self.subs[t].get_publisher_count() for t in topics)
+                               and all(p.get_subscription_count() for p in pubs), timeout)
 
     def publisher(self, topic, cls, qos=None):
         return self.node.create_publisher(cls, topic, qos or self.qos)
@@ -150,6 +158,7 @@ def test_phi_fed_by_replay_publishes_the_recorded_vectors(run, bus_nodes):
     phi = nodes.start("phi", "phi", task=TASK, interface=str(run["dir"] / "best_interface.py"),
                       policy=rollout["policy"])
     nodes.wait_log("phi", "raw fields", 120)
+    assert bus.matched([f"{TOPIC}/obs"]), "phi's obs publisher never matched"
     nodes.start("replay", "replay", bag=bag, rate=2.0, exclude="obs,action,reward")
     got = bus.got[f"{TOPIC}/obs"]
     assert bus.spin_until(lambda: len(got) >= recorded.steps, 120), (len(got), nodes.log("phi"))
@@ -173,7 +182,7 @@ def test_phi_counts_and_drops_malformed_input_and_keeps_running(run, bus_nodes):
                       max_skew_s=0.3, warn_period_s=0.5)
     nodes.wait_log("phi", "raw fields", 120)
     pubs = {k: bus.publisher(f"{TOPIC}/raw/{k}", Int32MultiArray) for k in step0}
-    time.sleep(1.5)  # discovery
+    assert bus.matched([f"{TOPIC}/obs", "/limen/status/phi"], pubs.values()), "no discovery"
 
     def send(name, values):
         pubs[name].publish(Int32MultiArray(data=[int(v) for v in np.ravel(values)]))
