@@ -162,9 +162,10 @@ def worker_env(task: Task | None, env: dict | None = None) -> dict:
     if "JAX_COMPILATION_CACHE_DIR" not in env and "JAX_COMPILATION_CACHE_DIR" not in os.environ:
         env["JAX_COMPILATION_CACHE_DIR"] = str(compile_cache_dir())
         env.setdefault("JAX_COMPILATION_CACHE_MAX_SIZE", str(4 << 30))  # LRU beyond 4 GiB
-    # JAX caches only graphs that took over a second to compile; a candidate's init and
-    # evaluation graphs and the check's state sampler take less on a gridworld, so each
-    # worker compiled them anew (results/README.md: 1.35 s against 0.28 s on a cache hit).
+    # JAX caches only graphs that took over a second to compile: a gridworld's check graphs
+    # and state sampler take less, and on a fast CPU or at low optimisation (the tests')
+    # a candidate's init and evaluation graphs too, so each process compiled them anew
+    # (results/README.md, "Graphs under a second's compile").
     if MIN_COMPILE_TIME not in env and MIN_COMPILE_TIME not in os.environ:
         env[MIN_COMPILE_TIME] = "0"
     return env
