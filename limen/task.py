@@ -152,9 +152,13 @@ def compile_cache_dir() -> Path:
     return Path(root) / "xla"
 
 
+MIN_COMPILE_TIME = "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"  # JAX's caching threshold
+
+
 def worker_env(task: Task | None, env: dict | None = None) -> dict:
     """The environment of a worker that trains ``task``: ``env`` plus the task's XLA flags
-    and the shared compile cache (unless the caller or the user set one)."""
+    and the shared compile cache, which keeps every graph (each unless the caller or the
+    user set it)."""
     env = dict(env or {})
     if task is not None and task.xla_flags:
         user = env.get("XLA_FLAGS", os.environ.get("XLA_FLAGS", ""))
@@ -169,9 +173,6 @@ def worker_env(task: Task | None, env: dict | None = None) -> dict:
     if MIN_COMPILE_TIME not in env and MIN_COMPILE_TIME not in os.environ:
         env[MIN_COMPILE_TIME] = "0"
     return env
-
-
-MIN_COMPILE_TIME = "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"
 
 
 # What pyproject.toml installs tasks/ as: a top-level "tasks" would be any project's.

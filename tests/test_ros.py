@@ -119,7 +119,7 @@ class Bus:
     def matched(self, topics=(), pubs=(), timeout=30):
         """Spin until DDS has matched each listened topic to a publisher and each of
         ``pubs`` to a subscriber: what is sent before that is lost, and discovery now and
-        then takes seconds (phi's first 16 observations of 80 were, once in three runs)."""
+        then takes seconds (phi's first 16 of 80 observations were lost in 5 of 13 runs)."""
         return self.spin_until(lambda: all(self.subs[t].get_publisher_count() for t in topics)
                                and all(p.get_subscription_count() for p in pubs), timeout)
 
