@@ -13,6 +13,10 @@ if [ ! -f "$stamp" ]; then
   rm -f .venv/.installed-*
   touch "$stamp"
 fi
+# Candidates are traced behind bubblewrap (limen/safety/wall.py): Debian's package.
+if ! command -v bwrap >/dev/null && [ "$(id -u)" = 0 ]; then
+  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq bubblewrap
+fi
 # tests/test_report.py opens the HTML report in headless Chromium (Debian's package).
 if ! command -v chromium >/dev/null && [ "$(id -u)" = 0 ]; then
   apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium

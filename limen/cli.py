@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 from limen.cli_tasks import add_task_parsers
+from limen.safety import wall
 
 BUDGET_FLAGS = ("cascade_steps", "full_steps", "cascade_threshold", "seeds", "num_envs",
                 "num_steps", "eval_episodes", "chunks", "cascade_metric")
@@ -19,6 +20,7 @@ _BUDGET_KIND = {"cascade_threshold": float, "cascade_metric": str}
 # The commands that may run a task's JAX code in this process: they install the CPU
 # lowerings first (limen/training/cpu_linalg.py says why and where).
 JAX_COMMANDS = ("evolve", "ablate", "eval", "score", "check-task")
+WALLED_COMMANDS = ("evolve", "ablate", "eval", "transfer")  # they trace candidates
 
 
 def _existing(kind: str, test=Path.is_file):
@@ -574,6 +576,9 @@ def _add_score_parser(sub) -> None:
 def main(argv=None) -> int:
 
     p = argparse.ArgumentParser(prog="limen", description=__doc__)
+    p.add_argument("--unsafe-no-sandbox", action="store_true",
+                   help="trace candidates in an ordinary child process where bubblewrap "
+                        "cannot wall them in (limen/safety/wall.py); never on a shared machine")
     sub = p.add_subparsers(dest="cmd", required=True)
 
     e = sub.add_parser("evolve", help="run an evolution")
@@ -718,6 +723,17 @@ def main(argv=None) -> int:
     _add_score_parser(sub)
 
     args = p.parse_args(argv)
+    if args.unsafe_no_sandbox:  # the workers and their tracers inherit it
+        os.environ[wall.UNSAFE_ENV] = "1"
+    if args.cmd in WALLED_COMMANDS:
+        try:
+            walled = wall.require()
+        except RuntimeError as e:
+            print(f"limen: {e}", file=sys.stderr)
+            return 2
+        if not walled:
+            print("limen: --unsafe-no-sandbox: candidates are traced in an ordinary child "
+                  "process, outside any OS wall", file=sys.stderr)
     if args.cmd in JAX_COMMANDS:
         from limen.training import cpu_linalg
         cpu_linalg.install()

@@ -120,3 +120,33 @@ def lapack_calls_after(target, kwargs, progress=None):
         error = f"{type(e).__name__}: {e}"
     x = jnp.broadcast_to(jnp.eye(6, dtype=jnp.float32), (512, 6, 6))
     return jax.jit(jnp.linalg.cholesky).lower(x).as_text().count("lapack"), error
+
+
+class _Payload:
+    def __init__(self, path):
+        self.path = path
+
+    def __reduce__(self):  # what a crafted pickle runs where it is loaded
+        return (open, (self.path, "w"))
+
+
+def forge_replies(path, progress=None):
+    """A worker turned hostile: a crafted pickle and a reply for another job on its own
+    connection, then the honest result."""
+    import pickle
+    import stat
+    from multiprocessing.connection import Connection
+
+    from limen.safety.sandbox import send_json
+
+    for fd in range(3, 64):
+        try:
+            if stat.S_ISSOCK(os.fstat(fd).st_mode):
+                conn = Connection(fd, readable=False)
+                conn.send_bytes(pickle.dumps(_Payload(path)))
+                send_json(conn, ["result", 10 ** 6, {"fitness": 1.0}])
+                conn._handle = None  # the worker's socket stays open
+                break
+        except OSError:
+            continue
+    return "honest"

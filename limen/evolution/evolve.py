@@ -251,6 +251,9 @@ class Evolution:
 
     def new_worker(self, env: dict | None = None) -> Worker:
         """A sandboxed worker with the run's limits and the task's environment (+ ``env``)."""
+        # LIMEN_TRACER_SPARE: the next candidate's tracing process starts while this one
+        # trains (limen/safety/graphs.py), the first one with the warm-up.
+        env = {"LIMEN_TRACER_SPARE": "1", **(env or {})}
         return Worker(Limits(self.s.seconds, self.s.memory_mb), env=worker_env(self.task, env),
                       warmup=("limen.training.evaluate:warm_job",
                               {"task": self.s.task, **self.mode_args()}))

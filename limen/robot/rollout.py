@@ -16,19 +16,21 @@ from __future__ import annotations
 import numpy as np
 
 from limen.robot.bags import Trajectory
-from limen.safety.program import OBS_FN, REWARD_FN, Interface, load_function
+from limen.safety.program import Interface
 
 
 def interface_functions(task, interface: Interface):
-    """φ and R of an interface as jitted functions of one state (float32 out)."""
+    """φ and R of an interface as jitted functions of one state (float32 out): the graphs
+    its tracing process exports (limen/safety/graphs.py), so no candidate Python runs
+    here. In robot mode φ takes what ``task.sense`` gives (a :class:`Sensed`)."""
     import jax
-    import jax.numpy as jnp
 
-    obs_fn = load_function(interface.observation, "observation", OBS_FN, task.constants)
-    rew_fn = load_function(interface.reward, "reward", REWARD_FN, task.constants)
-    observe = jax.jit(lambda s: jnp.asarray(obs_fn(s), jnp.float32).reshape(-1))
-    reward = jax.jit(lambda s, a, n: jnp.reshape(rew_fn(s, a, n), ()).astype(jnp.float32))
-    return observe, reward
+    from limen.safety.graphs import abstract_transitions, traced_interface
+
+    checked = traced_interface(task, interface, abstract_transitions(task))
+    phi = checked.reads if checked.reads is not None else checked.get_observation
+    observe = jax.jit(lambda s: phi(s).reshape(-1))
+    return observe, jax.jit(checked.compute_reward)
 
 
 class JaxSim:

@@ -166,17 +166,21 @@ def _safe_builtins() -> dict:
     return safe
 
 
-def load_function(source: str, what: str, function: str, constants: dict):
-    """Execute a checked program in a fresh restricted namespace; return its function."""
+def load_function(source: str, what: str, function: str, constants: dict, gate: bool = True):
+    """Execute a checked program in a fresh restricted namespace; return its function.
+    ``gate=False`` skips the policy check (hostile tests of the wall do that)."""
     import jax
     import jax.numpy as jnp
 
     tree = parse(source, what)
-    check_policy(tree, what, function)
+    if gate:
+        check_policy(tree, what, function)
     namespace = {"__builtins__": _safe_builtins(), "__name__": f"limen_{what}",
                  "jax": jax, "jnp": jnp, "math": math, **constants}
     try:
         exec(compile(tree, f"<{what} program>", "exec"), namespace)
+    except MemoryError:
+        raise  # the tracing process's limit, said as such (limen/safety/tracer.py)
     except Exception as e:
         raise Rejected("load", f"running the {what} program's top level failed: "
                                f"{type(e).__name__}: {e}") from None
@@ -200,6 +204,7 @@ class Checked:
     # model's noise costs more to compile than most φs (1.3 s of a 1.4 s go1 check, CPU).
     sense: object = None
     reads: object = None
+    privileged: object = None  # robot mode, traced: (the critic's φ, its size)
 
 
 class _SimOnlyAccess(Exception):
@@ -276,6 +281,32 @@ def trace_interface(interface: Interface, constants: dict, transitions, sense=No
             raise Rejected("sensors", not_sensed_message(
                 "get_observation(state)", sensors or {}, e, reads)) from None
         raise _explain_trace_error(e, "get_observation(state)") from None
+    notes += observation_shape_notes(obs)
+
+    try:
+        rew = jax.eval_shape(_robot_side(rew_fn), one, actions[0], one_next)
+    except Exception as e:
+        raise _explain_trace_error(e, "compute_reward(state, action, next_state)") from None
+    check_reward_shape(rew)
+
+    def reads(seen):
+        return obs_fn(seen).astype(jnp.float32)
+
+    def observe(state):
+        return reads(view(state))
+
+    def reward(state, action, next_state):
+        return jnp.reshape(rew_fn(state, action, next_state), ()).astype(jnp.float32)
+
+    return Checked(observe, reward, int(obs.shape[0]), reward_node_count(interface.reward), notes,
+                   sense, reads if sense else None)
+
+
+def observation_shape_notes(obs) -> list[str]:
+    """Stage shape on what φ returns for one state (a ShapeDtypeStruct): Rejected, or
+    notes that do not reject."""
+    import jax.numpy as jnp
+
     if not hasattr(obs, "shape"):
         raise Rejected("shape", f"get_observation returned {type(obs).__name__}; return one "
                                 "1-D jnp array (use jnp.concatenate on the features)")
@@ -289,30 +320,20 @@ def trace_interface(interface: Interface, constants: dict, transitions, sense=No
             or obs.dtype == jnp.bool_):
         raise Rejected("shape", f"get_observation returned dtype {obs.dtype}; return float32")
     if obs.dtype != jnp.float32:
-        notes.append(f"observation dtype {obs.dtype} is cast to float32")
+        return [f"observation dtype {obs.dtype} is cast to float32"]
+    return []
 
-    try:
-        rew = jax.eval_shape(_robot_side(rew_fn), one, actions[0], one_next)
-    except Exception as e:
-        raise _explain_trace_error(e, "compute_reward(state, action, next_state)") from None
+
+def check_reward_shape(rew) -> None:
+    """Stage shape on what R returns for one transition."""
+    import jax.numpy as jnp
+
     if not hasattr(rew, "shape") or rew.shape not in ((), (1,)):
         shape = getattr(rew, "shape", type(rew).__name__)
         raise Rejected("shape", f"compute_reward returned {shape}; it must return one scalar")
     if not (jnp.issubdtype(rew.dtype, jnp.floating) or jnp.issubdtype(rew.dtype, jnp.integer)
             or rew.dtype == jnp.bool_):
         raise Rejected("shape", f"compute_reward returned dtype {rew.dtype}; return float32")
-
-    def reads(seen):
-        return obs_fn(seen).astype(jnp.float32)
-
-    def observe(state):
-        return reads(view(state))
-
-    def reward(state, action, next_state):
-        return jnp.reshape(rew_fn(state, action, next_state), ()).astype(jnp.float32)
-
-    return Checked(observe, reward, int(obs.shape[0]), reward_node_count(interface.reward), notes,
-                   sense, reads if sense else None)
 
 
 _SENSED: dict = {}  # (id(sense), id(states)) -> (sense, states, what sense reads in them)

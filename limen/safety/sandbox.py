@@ -9,12 +9,20 @@ runs out of memory, forks too much, segfaults or raises comes back as an
 The child starts clean (:mod:`limen.safety.isolation`): an allowlisted environment (never a
 key, token, password or proxy), no file descriptors but its socket and its log, and a
 network namespace of its own where the kernel allows one (``Worker.isolation`` says).
+
+Worker and parent speak JSON only, never pickle: the parent holds the keys and the
+network, so nothing a child sends can run code in it. Every job carries an id, and the
+parent takes a reply only for the job it sent; anything else is counted
+(``Worker.dropped``) and dropped. The jobs themselves run no candidate Python: a
+candidate comes back from its tracing process as graphs (limen/safety/graphs.py).
 """
 
 from __future__ import annotations
 
 import atexit
 import importlib
+import itertools
+import json
 import os
 import signal
 import socket
@@ -53,10 +61,10 @@ class Outcome:
 
 
 # Reads its setup from the socket before importing anything else: namespaces need one thread.
-_BOOT = ("import sys\n"
+_BOOT = ("import json, sys\n"
          "from multiprocessing.connection import Connection\n"
          "conn = Connection(int(sys.argv[1]))\n"
-         "setup = conn.recv()\n"
+         "setup = json.loads(conn.recv_bytes())\n"
          "sys.path[:] = setup['sys_path']\n"
          "from limen.safety.sandbox import _child_main\n"
          "_child_main(conn, setup)\n")
@@ -74,6 +82,19 @@ def _isolate(setup: dict) -> dict:
     return {"network": net, "tasks": isolation.cap_tasks(setup["tasks"], own_userns)}
 
 
+def _plain(value):
+    """What ``json`` cannot write itself: NumPy and JAX scalars and arrays, paths."""
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    if isinstance(value, (set, frozenset)):
+        return sorted(value)
+    return str(value)
+
+
+def send_json(conn, message) -> None:
+    conn.send_bytes(json.dumps(message, default=_plain, allow_nan=True).encode())
+
+
 def _child_main(conn, setup: dict) -> None:
     import faulthandler
     import resource
@@ -82,22 +103,23 @@ def _child_main(conn, setup: dict) -> None:
     faulthandler.enable()  # stderr is the log
     resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
     resource.setrlimit(resource.RLIMIT_FSIZE, (64 << 20, 64 << 20))
-    conn.send(("ready", info))
+    send_json(conn, ["ready", info])
     while True:
         try:
-            job = conn.recv()
+            job = json.loads(conn.recv_bytes())
         except EOFError:
             return
         if job is None:
             return
-        target, kwargs = job
+        jid, target, kwargs = job["id"], job["target"], job["kwargs"]
         try:
             module, name = target.rsplit(":", 1)
             fn = getattr(importlib.import_module(module), name)
-            value = fn(**kwargs, progress=lambda **msg: conn.send(("progress", msg)))
-            conn.send(("result", value))
+            value = fn(**kwargs, progress=lambda **msg: send_json(conn, ["progress", jid, msg]))
+            send_json(conn, ["result", jid, value])
         except BaseException as e:  # the job's failure is data for the parent
-            conn.send(("error", f"{type(e).__name__}: {e}", traceback.format_exc()[-4000:]))
+            send_json(conn, ["error", jid, f"{type(e).__name__}: {e}",
+                             traceback.format_exc()[-4000:]])
         _reap()
 
 
@@ -164,6 +186,9 @@ class Worker:
         self.max_jobs = max_jobs
         self.poll_s = poll_s
         self.isolation: dict = {}
+        self.dropped = 0  # replies that were not JSON, or not for the job in hand
+        self._ids = itertools.count(1)
+        self._job_id = None
         self._proc = None
         self._conn = None
         self._jobs = 0
@@ -175,6 +200,9 @@ class Worker:
         # Nameless (unlinked at once): a parent killed by SIGKILL leaves no file behind.
         self._log = tempfile.TemporaryFile(prefix="limen-worker-")
         env = isolation.child_env(os.environ, self.env)
+        # The tracing processes this worker starts get its limits (limen/safety/graphs.py).
+        env.setdefault("LIMEN_TRACE_MEMORY_MB", str(self.limits.memory_mb))
+        env.setdefault("LIMEN_TRACE_SECONDS", str(self.limits.seconds))
         try:
             self._proc = subprocess.Popen(
                 [sys.executable, "-c", _BOOT, str(theirs.fileno())], env=env, close_fds=True,
@@ -183,13 +211,17 @@ class Worker:
         finally:
             theirs.close()
         self._conn = Connection(ours.detach())
-        self._conn.send({"sys_path": list(sys.path), "network": self.limits.network,
-                         "tasks": self.limits.tasks, "parent": os.getpid()})
+        send_json(self._conn, {"sys_path": list(sys.path), "network": self.limits.network,
+                               "tasks": self.limits.tasks, "parent": os.getpid()})
         self._jobs = 0
         _LIVE.add(self)
         self._warming = self.warmup is not None
         if self._warming:
-            self._conn.send(self.warmup)
+            self._send(*self.warmup)
+
+    def _send(self, target: str, kwargs: dict) -> None:
+        self._job_id = next(self._ids)
+        send_json(self._conn, {"id": self._job_id, "target": target, "kwargs": kwargs})
 
     def start(self) -> None:
         """Start the child (and its warm-up) now rather than at the next job."""
@@ -229,7 +261,7 @@ class Worker:
             # Orphans of a job are the worker's (its subreaper) only while it lives.
             isolation.kill_tree(self._proc.pid, below_only=True)
             try:
-                self._conn.send(None)
+                send_json(self._conn, None)
                 deadline = time.monotonic() + 2
                 while time.monotonic() < deadline and self._alive():
                     time.sleep(0.01)
@@ -256,10 +288,27 @@ class Worker:
         warmup_s = self._finish_warmup() if self._warming else None
         self._jobs += 1
         t0 = time.monotonic()
-        self._conn.send((target, kwargs))
+        self._send(target, kwargs)
         out = self._wait(limits or self.limits, on_progress, t0)
         out.warmup_s = warmup_s
         return out
+
+    def _receive(self):
+        """The next message if it is well formed and for the job in hand, else None (a
+        message that is not is counted in ``dropped``)."""
+        try:
+            msg = json.loads(self._conn.recv_bytes(64 << 20))
+        except (EOFError, OSError):
+            return None
+        except ValueError:  # not JSON (a pickle, say): never unpickled, never run
+            self.dropped += 1
+            return None
+        sizes = {"ready": 2, "progress": 3, "result": 3, "error": 4}
+        if not (isinstance(msg, list) and msg and sizes.get(msg[0]) == len(msg)
+                and (msg[0] == "ready" or msg[1] == self._job_id)):
+            self.dropped += 1
+            return None
+        return msg
 
     def _wait(self, limits: Limits, on_progress: Callable | None, t0: float) -> Outcome:
         peak, walked = 0.0, t0
@@ -271,21 +320,18 @@ class Worker:
             except (EOFError, OSError):
                 ready = False
             if ready:
-                try:
-                    msg = self._conn.recv()
-                except (EOFError, OSError):
-                    msg = None
-                if msg is not None and msg[0] == "ready":
+                msg = self._receive()
+                if msg is not None and msg[0] == "ready" and isinstance(msg[1], dict):
                     self.isolation = msg[1]
                     continue
-                if msg is not None and msg[0] == "progress":
+                if msg is not None and msg[0] == "progress" and isinstance(msg[2], dict):
                     if on_progress:
-                        on_progress(**msg[1])
+                        on_progress(**msg[2])
                     continue
                 if msg is not None and msg[0] == "result":
-                    return Outcome(True, value=msg[1], seconds=elapsed)
+                    return Outcome(True, value=msg[2], seconds=elapsed)
                 if msg is not None and msg[0] == "error":
-                    return Outcome(False, kind="error", error=msg[1], trace=msg[2],
+                    return Outcome(False, kind="error", error=str(msg[2]), trace=str(msg[3]),
                                    seconds=elapsed)
             code = _exit_code(self._proc.pid)
             if code is not None:

@@ -20,7 +20,8 @@ from limen.training import checkpoint
 from limen.training.config import PPOConfig, config_for
 from limen.training.plan import prefix_checkpoint
 from limen.training.trainer import compile_trainer, make_trainer
-from limen.safety.program import Interface, Rejected, check_interface, run_checks, trace_interface
+from limen.safety.graphs import Contained, prestart_tracer, traced_interface
+from limen.safety.program import Interface, Rejected, run_checks, trace_interface
 from limen.task import Budget, Task, gate_passes
 
 
@@ -59,13 +60,19 @@ def warm_job(task: str, progress=None, observe: str = "sim") -> dict:
 
     cpu_linalg.install()  # the worker's JAX work starts here (limen/training/cpu_linalg.py)
     t0 = time.perf_counter()
-    _transitions(load_task(task, observe))
+    t = load_task(task, observe)
+    trans = _transitions(t)
+    prestart_tracer(t, trans)  # where the worker keeps a spare (LIMEN_TRACER_SPARE=1)
     return {"seconds": time.perf_counter() - t0}
 
 
-def check(task: Task, interface: Interface):
-    return check_interface(interface, task.constants, lambda: _transitions(task), task.sense,
-                           task.sensors)
+def check(task: Task, interface: Interface, gate: bool | None = None):
+    """Every stage of the checks, as a candidate goes through them: traced in a walled
+    process, the jit and finite stages on the graphs it sends back."""
+    trans = _transitions(task)
+    checked = traced_interface(task, interface, trans, gate)
+    checked.notes += run_checks(checked, *trans)
+    return checked
 
 
 def _transitions(task: Task):
@@ -87,15 +94,19 @@ def with_privileged(task: Task, checked, transitions):
     """What the trainer observes: φ, and in robot mode φ then the privileged observation
     (the task's sim default φ, on the full state) that only the critic reads; and the
     number of privileged values (0 in sim mode)."""
-    privileged = privileged_program(task, transitions)
-    if privileged is None:
-        return checked.get_observation, 0
+    if checked.privileged is not None:  # traced beside φ (limen/safety/graphs.py)
+        critic, dim = checked.privileged
+    else:
+        privileged = privileged_program(task, transitions)
+        if privileged is None:
+            return checked.get_observation, 0
+        critic, dim = privileged.get_observation, privileged.obs_dim
     actor = checked.get_observation
 
     def observe(state):
-        return jnp.concatenate([actor(state), privileged.get_observation(state)])
+        return jnp.concatenate([actor(state), critic(state)])
 
-    return observe, privileged.obs_dim
+    return observe, dim
 
 
 def passes_cascade(point: dict, budget: Budget) -> bool:
@@ -140,8 +151,7 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
         if (why := budget.gate_error(task)) is not None:
             raise ValueError(why)
         trans = _transitions(task)
-        checked = trace_interface(interface, task.constants, lambda: trans, task.sense,
-                                  task.sensors)
+        checked = traced_interface(task, interface, trans)
         out.update(obs_dim=checked.obs_dim, reward_nodes=checked.reward_nodes)
         # The jit/finite checks compile beside the trainer: XLA compiles off the GIL.
         with ThreadPoolExecutor(1) as pool:
@@ -162,6 +172,10 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
             checked.notes += checks.result()
     except Rejected as e:
         out.update(stage=e.stage, error=e.message, obs_dim=None, failure="rejected")
+        out["timings"]["check_s"] = time.perf_counter() - t0
+        return out
+    except Contained as e:  # its tracing process was stopped at a limit
+        out.update(stage="sandbox", error=e.error, obs_dim=None, failure=e.kind)
         out["timings"]["check_s"] = time.perf_counter() - t0
         return out
     except Exception as e:
