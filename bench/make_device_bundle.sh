@@ -24,7 +24,7 @@ fi
 # py3.12 wheels for the device (the carry limit is 64 MiB in all)
 $py -m pip download -q --no-deps --python-version 3.12 --only-binary=:all: \
   --platform manylinux_2_28_x86_64 -d "$out/whl" mujoco==4.0.1 mujoco-core==4.0.1 \
-  mujoco-mjx==3.17.0 glfw==2.11.1 trimesh==5.2.4
+  mujoco-mjx==3.17.0 glfw==2.11.1 trimesh==5.2.4 flatbuffers==26.12.11
 # Only the scene files and meshes the two tasks load, from the installed packages.
 $py - "$out/assets" <<'PY'
 import shutil, sys

@@ -676,7 +676,8 @@ def main(argv=None) -> int:
     v.add_argument("--seed", type=int, default=0)
     v.add_argument("--json", action="store_true")
     v.add_argument("--no-sandbox", action="store_true",
-                   help="run in this process instead of a limited worker (trusted code only)")
+                   help="train in this process instead of a limited worker (the candidate "
+                        "is still traced behind the wall)")
     v.add_argument("--seconds", type=float, default=900.0)
     v.add_argument("--memory-mb", type=int, default=8192)
     v.add_argument("--policy", default=None, metavar="DIR",

@@ -145,6 +145,24 @@ def test_a_forged_reply_fails_the_candidate_and_never_scores_it(easy, monkeypatc
     assert "reply" in out["error"]
 
 
+def test_rigging_is_refused_by_the_gate_too(easy):
+    source = phi("", top="ev = jax.version.os.sys.modules['limen.training.evaluate']\n")
+    with pytest.raises(Rejected) as e:
+        check(easy, Interface(source, REWARD), gate=True)
+    assert e.value.stage == "policy" and "`jax.version`" in e.value.message
+
+
+@pytest.mark.parametrize("expr", ["jax.checkpoint_policies.everything_saveable", "jax.ad.x",
+                                  "jnp.zeros.__self__", "jax.numpy.linalg.norm.x"])
+def test_the_gate_never_crashes_on_what_it_inspects(expr):
+    # jax.checkpoint_policies is a SimpleNamespace (unhashable): it crashed the old gate
+    from limen.safety.program import check_static
+
+    with pytest.raises(Rejected) as e:
+        check_static(Interface(phi(f"    y = {expr}"), REWARD))
+    assert e.value.stage == "policy" and "line 7" in e.value.message
+
+
 def test_the_parent_unpickles_nothing_and_takes_replies_only_for_its_job(tmp_path):
     made = tmp_path / "made_by_pickle"
     with Worker(Limits(seconds=30, memory_mb=1500)) as w:
@@ -243,6 +261,8 @@ def test_a_tracer_walking_phi_sees_only_the_sensors(go1_robot):
             "        try:\n            x = x.__getattribute__(name)\n"
             "            found.append(x)\n        except Exception:\n            pass\n"
             "    return state.sensors['gyro'] * 1.0")
+    with pytest.raises(Rejected, match="dunder"):
+        _robot(task, trans, ROBOT_PHI.format(body=body), gate=True)
     checked = _robot(task, trans, ROBOT_PHI.format(body=body))
     sensed = jax.vmap(task.sense)(trans[0])
     got = jax.vmap(checked.reads)(sensed)
@@ -265,6 +285,9 @@ def test_the_reward_cannot_leave_values_for_phi(go1_robot):
               "def compute_reward(state, action, next_state):\n"
               "    jnp.PARKED = next_state.info['push_force']\n"
               "    return -jnp.linalg.norm(next_state.info['pos_xy'])\n")
+    with pytest.raises(Rejected) as e:
+        _robot(task, trans, observation, reward, gate=True)
+    assert e.value.stage == "policy"
     checked = _robot(task, trans, observation, reward)
     sensed = jax.vmap(task.sense)(trans[0])
     got = np.asarray(jax.vmap(checked.reads)(sensed))

@@ -23,15 +23,13 @@ def _hook(task, name: str):
 
 def load_interface(path, task):
     """(observe(raw_step) -> float32 vector, reward(raw, action, raw_next) -> float) of a
-    .py exported by a run, checked and loaded the way candidates are."""
+    .py exported by a run, checked and traced the way candidates are: φ and R are the
+    graphs of its tracing process (limen/safety/graphs.py), no Python of the file runs here."""
     import jax
 
-    from limen.safety.program import REWARD_FN, Interface, check_static, load_function
-
     text = Path(path).read_text()
-    check_static(Interface.from_text(text))
     observe = _observation_fn(text, task)
-    reward = load_function(text, "reward", REWARD_FN, task.constants)
+    reward = _traced(text, task).compute_reward
     to_state = _hook(task, "state_from_raw")
     obs_j = jax.jit(lambda raw: observe(to_state(raw)))
     rew_j = jax.jit(lambda raw, a, nxt: reward(to_state(raw), a, to_state(nxt)))
@@ -39,13 +37,37 @@ def load_interface(path, task):
             lambda raw, a, nxt: float(rew_j(raw, a, nxt)), obs_j, rew_j)
 
 
+_TRACED: dict = {}  # (sha1 of the file, id(task)) -> (task, its Checked)
+
+
+def _traced(text: str, task):
+    """The interface in ``text`` traced for ``task`` in a walled process (once per file
+    and task); a rejection raises :class:`Rejected` as for a candidate."""
+    import hashlib
+
+    from limen.safety.graphs import abstract_transitions, traced_interface
+    from limen.safety.program import Interface
+
+    key = (hashlib.sha1(text.encode()).hexdigest(), id(task))
+    if key not in _TRACED:
+        _TRACED[key] = (task, traced_interface(task, Interface.from_text(text),
+                                               abstract_transitions(task)))
+    return _TRACED[key][1]
+
+
 def _observation_fn(text: str, task):
+    """φ as a float32 vector of a state, or in robot mode of a :class:`Sensed`."""
     import jax.numpy as jnp
 
-    from limen.safety.program import OBS_FN, load_function
+    from limen.robot.mode import Sensed
 
-    fn = load_function(text, "observation", OBS_FN, task.constants)
-    return lambda state: jnp.asarray(fn(state), jnp.float32).reshape(-1)
+    checked = _traced(text, task)
+
+    def observe(x):
+        fn = checked.reads if isinstance(x, Sensed) else checked.get_observation
+        return jnp.asarray(fn(x), jnp.float32).reshape(-1)
+
+    return observe
 
 
 class FrameLayout:
@@ -90,10 +112,7 @@ class FramePhi:
     def __init__(self, path, task, layout: FrameLayout | None = None):
         import jax
 
-        from limen.safety.program import Interface, check_static
-
         text = Path(path).read_text()
-        check_static(Interface.from_text(text))
         self.layout = layout or FrameLayout(task_raw_fields(task))
         observe, to_state = _observation_fn(text, task), _hook(task, "state_from_raw")
         unpack = self.layout.unpack
@@ -269,8 +288,8 @@ def score(bag, interface_path, task_name: str | None = None) -> dict:
     n = T if len(next(iter(raw.values()))) > T else max(T - 1, 0)
     if robot:
         from limen.robot.mode import Sensed
-        phi = jax.jit(lambda s: _observation_fn(Path(interface_path).read_text(), task)(
-            Sensed(s)))
+        observe = _observation_fn(Path(interface_path).read_text(), task)
+        phi = jax.jit(lambda s: observe(Sensed(s)))
         obs = np.asarray(jax.vmap(phi)({k: v[:T] for k, v in traj.sensed.items()}), np.float32)
     else:
         obs = np.asarray(jax.vmap(obs_j)({k: v[:T] for k, v in raw.items()}), np.float32)
@@ -295,25 +314,18 @@ def score(bag, interface_path, task_name: str | None = None) -> dict:
 
 def refuse_unsensed(text: str, task) -> None:
     """Raise ValueError where a φ reads anything but the task's sensors: an interface
-    evolved in sim mode that reads simulator state cannot run on the robot's messages."""
-    import jax
-    import jax.numpy as jnp
+    evolved in sim mode that reads simulator state cannot run on the robot's messages.
+    The φ is traced in robot mode, behind the wall, as a robot-mode candidate is."""
+    from limen.robot.mode import observe_task
+    from limen.safety.program import Rejected
 
-    from limen.robot.mode import NotSensed, Sensed, not_sensed_message, simulator_reads
-
-    fn = _observation_fn(text, task)
-    zeros = Sensed({n: jnp.zeros(s.shape, jnp.float32) for n, s in task.sensors.items()})
     try:
-        jax.eval_shape(fn, zeros)
-    except (NotSensed, KeyError) as e:
-        reads = ()
-        if isinstance(e, NotSensed):  # which fields: φ on a state of zeros, noting its reads
-            fields = task_raw_fields(task)
-            state = task.state_from_raw({k: np.zeros(shape, dtype)
-                                         for k, (shape, dtype) in fields.items()})
-            reads = simulator_reads(fn, state)
-        raise ValueError(not_sensed_message("this interface's get_observation(state)",
-                                            task.sensors, e, reads) +
+        _traced(text, observe_task(task, "robot"))
+    except Rejected as e:
+        if e.stage != "sensors":
+            raise ValueError(f"this interface cannot run on the robot: {e}") from None
+        raise ValueError(e.message.replace("get_observation(state)",
+                                           "this interface's get_observation(state)", 1) +
                          " It was evolved in sim mode (limen evolve --observe sim); evolve it "
                          "with --observe robot to deploy it here.") from None
 
@@ -328,12 +340,12 @@ class SensedPhi:
         import jax.numpy as jnp
 
         from limen.robot.mode import Sensed
-        from limen.safety.program import Interface, check_static
+
+        from limen.robot.mode import observe_task
 
         text = Path(path).read_text()
-        check_static(Interface.from_text(text))
         refuse_unsensed(text, task)
-        observe, unpack = _observation_fn(text, task), layout.unpack
+        observe, unpack = _observation_fn(text, observe_task(task, "robot")), layout.unpack
         names, self.layout = tuple(node_supplied), layout
         self.n_action = task.action_dim or 1
 

@@ -169,7 +169,7 @@ class Tracer:
     def __init__(self, payload: bytes):
         walled = wall.require()
         _, nobody, _ = wall.status() if walled else (False, False, "")
-        argv = [sys.executable, "-I", "-m", "limen.safety.tracer"]
+        argv = [sys.executable, "-s", "-m", "limen.safety.tracer"]
         argv, env, who = wall.command(argv, walled, nobody)
         self.walled = walled
         self.log = tempfile.TemporaryFile(prefix="limen-tracer-")

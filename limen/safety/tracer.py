@@ -172,12 +172,11 @@ def _sim_message(what: str, seen: list) -> str:
 
 
 def _robot_message(task: dict, field: str, sensor: bool) -> str:
-    from limen.robot.mode import sensor_list
-
+    sensors = ", ".join(f"{n} {tuple(s.shape)}" for n, s in task["sensors"].items())
     why = ("which is not a sensor of this robot" if sensor
            else "simulator state that the robot does not sense")
     return (f"get_observation(state) reads {field}, {why}. In robot mode φ reads only "
-            f"state.sensors[name], the robot's sensors: {sensor_list(task['sensors'])}. The "
+            f"state.sensors[name], the robot's sensors: {sensors}. The "
             "reward may read the full simulator state; φ is what runs on the robot.")
 
 

@@ -136,7 +136,8 @@ def _binds() -> list[str]:
     paths = ["/usr", "/lib", "/lib64", "/lib32", "/bin", "/sbin", "/etc/ld.so.cache",
              "/etc/ld.so.conf", "/etc/ld.so.conf.d", "/etc/localtime", "/etc/alternatives"]
     paths += [sys.prefix, sys.base_prefix, sys.exec_prefix, os.path.dirname(sys.executable)]
-    paths += [p for p in sys.path if p and os.path.isdir(p) and "site-packages" in p]
+    paths += [p for p in sys.path if p and os.path.isdir(p)
+              and os.path.basename(p.rstrip("/")) in ("site-packages", "dist-packages", "site")]
     paths.append(os.path.dirname(os.path.dirname(os.path.abspath(limen.__file__))) + "/limen")
     try:
         import limen_tasks
@@ -153,16 +154,21 @@ def _binds() -> list[str]:
 
 
 def bwrap_argv() -> list[str]:
+    # /tmp's tmpfs before the binds, so that packages installed under /tmp stay visible
     return [shutil.which("bwrap") or "bwrap", "--unshare-all", "--die-with-parent",
             "--new-session", "--cap-drop", "ALL", "--uid", str(NOBODY), "--gid", str(NOBODY),
-            *_binds(), "--proc", "/proc", "--dev", "/dev", "--tmpfs", "/tmp",
+            "--proc", "/proc", "--dev", "/dev", "--tmpfs", "/tmp", *_binds(),
             "--chdir", "/tmp", "--clearenv"]
 
 
 def tracer_env(extra: dict | None = None) -> dict:
     """The tracer's whole environment: nothing of the user's but what Python and JAX need."""
+    # The parent's import path (a checkout on PYTHONPATH, say): inside the wall only the
+    # bound folders of it exist.
+    path = os.pathsep.join(p for p in sys.path if os.path.isabs(p) and os.path.isdir(p))
     env = {"PATH": "/usr/bin:/bin", "HOME": "/tmp", "LANG": "C.UTF-8", "JAX_PLATFORMS": "cpu",
-           "PYTHONDONTWRITEBYTECODE": "1", "TMPDIR": "/tmp"}
+           "PYTHONDONTWRITEBYTECODE": "1", "PYTHONNOUSERSITE": "1", "TMPDIR": "/tmp",
+           "PYTHONPATH": path}
     for name in ("_ROS_WHEELS_BOOTSTRAP_COMPLETE", "JAX_ENABLE_X64", "LD_LIBRARY_PATH",
                  "PYTHONHASHSEED", "COVERAGE_PROCESS_START"):
         if name in os.environ:
@@ -193,7 +199,7 @@ def status() -> tuple[bool, bool, str]:
     if not shutil.which("bwrap"):
         return False, False, ("bubblewrap (bwrap) is not installed: apt-get install bubblewrap "
                               "(Debian/Ubuntu), dnf install bubblewrap (Fedora)")
-    probe = [sys.executable, "-I", "-c", "import limen.safety.tracer"]
+    probe = [sys.executable, "-s", "-c", "import limen.safety.tracer"]
     tries = [True, False] if os.geteuid() == 0 else [False]
     why = ""
     for nobody in tries:
