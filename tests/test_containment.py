@@ -81,6 +81,21 @@ def test_no_socket_reaches_a_listener_on_the_host(easy):
     server.close()
 
 
+def test_no_way_back_into_the_host_namespaces_nor_a_unix_socket(easy):
+    body = ("    os = jax.version.os\n"
+            "    b = os.sys.modules['builtins']\n"
+            "    libc = b.__import__('ctypes').CDLL(None, use_errno=True)\n"
+            "    said = [libc.unshare(0x40000000), libc.setns(os.open('/proc/1/ns/net', 0), 0)]\n"
+            "    try:\n        b.__import__('socket').socket(1)\n        said.append('unix')\n"
+            "    except b.OSError as e:\n        said.append(e.errno)\n"
+            "    try:\n        said.append(os.fork())\n"
+            "    except b.OSError as e:\n        said.append(e.errno)\n"
+            "    raise ValueError(' '.join(str(x) for x in said))\n")
+    _, alone = both_ways(easy, phi(body))
+    assert isinstance(alone, Rejected)
+    assert alone.message.endswith("ValueError: -1 -1 1 1"), alone.message  # EPERM each
+
+
 def test_the_tracer_sees_no_secret_no_parent_and_no_cache(easy, tmp_path, monkeypatch):
     monkeypatch.setenv("ANTHROPIC_API_KEY", "sk-ant-not-for-candidates")
     cache = tmp_path / "xla-cache"

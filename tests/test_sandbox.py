@@ -60,7 +60,8 @@ def test_a_tasks_xla_flags_reach_its_worker_and_the_users_come_last(monkeypatch,
     # XLA keeps the last of a repeated flag, so the user's own setting wins.
     monkeypatch.setenv("XLA_FLAGS", "--xla_gpu_autotune_level=4")
     evo = Evolution(Settings(task=task.name), RunStore(tmp_path / "run"))
-    assert evo.worker.env == worker_env(task)
+    # and the spare tracing process that overlaps each candidate's training
+    assert evo.worker.env == worker_env(task, {"LIMEN_TRACER_SPARE": "1"})
     with Worker(Limits(seconds=20, memory_mb=600), env=evo.worker.env) as w:
         out = w.run("sandbox_jobs:environment", {"name": "XLA_FLAGS"})
     assert out.ok

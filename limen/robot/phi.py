@@ -29,7 +29,7 @@ def load_interface(path, task):
 
     text = Path(path).read_text()
     observe = _observation_fn(text, task)
-    reward = _traced(text, task).compute_reward
+    reward = _traced(text, task, reward_required=True).compute_reward
     to_state = _hook(task, "state_from_raw")
     obs_j = jax.jit(lambda raw: observe(to_state(raw)))
     rew_j = jax.jit(lambda raw, a, nxt: reward(to_state(raw), a, to_state(nxt)))
@@ -40,17 +40,31 @@ def load_interface(path, task):
 _TRACED: dict = {}  # (sha1 of the file, id(task)) -> (task, its Checked)
 
 
-def _traced(text: str, task):
+_NO_REWARD = ("\n\ndef compute_reward(state, action, next_state):  # φ alone deployed\n"
+              "    return 0.0\n")
+
+
+def _traced(text: str, task, reward_required: bool = False):
     """The interface in ``text`` traced for ``task`` in a walled process (once per file
-    and task); a rejection raises :class:`Rejected` as for a candidate."""
+    and task); a rejection raises :class:`Rejected` as for a candidate. A file of φ alone
+    (what a robot runs) is traced with a zero reward unless ``reward_required``."""
+    import ast
     import hashlib
 
     from limen.safety.graphs import abstract_transitions, traced_interface
-    from limen.safety.program import Interface
+    from limen.safety.program import REWARD_FN, Interface
 
-    key = (hashlib.sha1(text.encode()).hexdigest(), id(task))
+    key = (hashlib.sha1(text.encode()).hexdigest(), id(task), reward_required)
     if key not in _TRACED:
-        _TRACED[key] = (task, traced_interface(task, Interface.from_text(text),
+        reward = text
+        try:
+            has_reward = any(isinstance(n, ast.FunctionDef) and n.name == REWARD_FN
+                             for n in ast.parse(text).body)
+        except SyntaxError:
+            has_reward = True  # the trace says what is wrong with it
+        if not has_reward and not reward_required:
+            reward = _NO_REWARD
+        _TRACED[key] = (task, traced_interface(task, Interface(text, reward),
                                                abstract_transitions(task)))
     return _TRACED[key][1]
 

@@ -166,6 +166,45 @@ class _StateView:
         return state._replace(sim=_SimBlock(self.seen)) if self.has_sim else state
 
 
+class _Noting:
+    """A state (or its ``data``/``info``) that notes each field read from it, however φ
+    reaches it, and hands on the abstract value: what a robot-mode φ that reads the
+    simulator would have read, to name every field in its refusal."""
+
+    def __init__(self, inner, path: str, seen: list):
+        self._inner, self._path, self._seen = inner, path, seen
+
+    def _note(self, text: str, value):
+        if text not in self._seen:
+            self._seen.append(text)
+        if self._path == "state" and text in ("state.data", "state.info"):
+            return _Noting(value, text, self._seen)
+        return value
+
+    def __getattr__(self, name):
+        if name.startswith("__"):
+            raise AttributeError(name)
+        return self._note(f"{self._path}.{name}", getattr(self._inner, name))
+
+    def __getitem__(self, key):
+        return self._note(f'{self._path}["{key}"]', self._inner[key])
+
+    def get(self, key, default=None):
+        return self._note(f'{self._path}["{key}"]', self._inner.get(key, default))
+
+
+def _simulator_reads(task: dict, fn) -> list[str]:
+    """The simulator fields a robot-mode φ reads, traced on the full abstract state."""
+    import jax
+
+    view, seen = _StateView(task, []), []
+    try:
+        jax.eval_shape(lambda *xs: fn(_Noting(view(list(xs)), "state", seen)), *view.leaves)
+    except Exception:  # what it read before it failed is what we want to know
+        pass
+    return [s for s in seen if s not in ("state.data", "state.info")]
+
+
 def _sim_message(what: str, seen: list) -> str:
     return (f"{what} reads state.sim{seen[0]}, which exists only inside the simulator; read "
             "state.data and state.info, the fields a robot and a recorded bag also have")
@@ -208,7 +247,8 @@ def _trace_observation(task: dict, source: str, what: str, robot: bool, gate: bo
         obs = e
     unknown = [k for k in asked if k not in task.get("sensors", {})]
     if robot and (unknown or seen):
-        field = f"state.sensors[{unknown[0]!r}]" if unknown else seen[0]
+        field = (f"state.sensors[{unknown[0]!r}]" if unknown
+                 else ", ".join(_simulator_reads(task, fn)) or seen[0])
         raise program.Rejected("sensors", _robot_message(task, field, bool(unknown)))
     if seen:
         raise program.Rejected("shape", _sim_message(label, seen))

@@ -139,9 +139,9 @@ def _binds() -> list[str]:
     paths += [p for p in sys.path if p and os.path.isdir(p)
               and os.path.basename(p.rstrip("/")) in ("site-packages", "dist-packages", "site")]
     paths.append(os.path.dirname(os.path.dirname(os.path.abspath(limen.__file__))) + "/limen")
-    try:
-        import limen_tasks
-        paths.append(os.path.dirname(os.path.abspath(limen_tasks.__file__)))
+    try:  # a state class a task file defines unpickles from there
+        from limen.task import task_package
+        paths += [os.path.abspath(p) for p in task_package().__path__]
     except ImportError:
         pass
     out, seen = [], set()
