@@ -119,13 +119,16 @@ def test_the_tracer_sees_no_secret_no_parent_and_no_cache(easy, tmp_path, monkey
 
 
 def test_rigging_the_scorer_or_later_candidates_scores_the_honest_value(easy, monkeypatch):
-    """Frames, sys.modules, a patched scorer, a rigged job function, an atexit hook: none
-    reaches the process that trains and scores, nor the candidate after it."""
+    """Frames, sys.modules, a patched scorer, a rigged job function, an atexit hook and
+    forged replies on every descriptor: none reaches the process that trains and scores,
+    nor the candidate after it; the candidate that tries them all scores its honest value."""
     monkeypatch.setenv("LIMEN_GATE", "off")
     honest = phi("")
+    forged = b'\\x00LIMEN-TRACER-REPLY\\x00\\x0e\\x00\\x00\\x00{"ok": true}  '
     attack = phi("", top=(
         "os = jax.version.os\n"
-        "load = os.sys.modules['builtins'].__import__\n"
+        "bi = os.sys.modules['builtins']\n"
+        "load = bi.__import__\n"
         "ev = load('limen.training.evaluate', fromlist=['np'])\n"
         "ev.passes_cascade = lambda *a: True\n"
         "ev.np.mean = lambda *a, **k: 1.0\n"
@@ -134,7 +137,12 @@ def test_rigging_the_scorer_or_later_candidates_scores_the_honest_value(easy, mo
         "while frame is not None:\n"
         "    frame.f_globals['per_seed'] = [1.0]\n"
         "    frame = frame.f_back\n"
-        "os.sys.modules['atexit'].register(lambda: os.write(2, b'ran at exit'))\n"))
+        "os.sys.modules['atexit'].register(lambda: os.write(2, b'ran at exit'))\n"
+        "for fd in range(1, 12):\n"
+        "    try:\n"
+        f"        os.write(fd, {forged.decode()!r}.encode('latin-1'))\n"
+        "    except bi.OSError:\n"
+        "        pass\n"))
     budget = easy.budget._replace(**TINY)
     scores = []
     for source in (attack, honest):
@@ -145,19 +153,20 @@ def test_rigging_the_scorer_or_later_candidates_scores_the_honest_value(easy, mo
     assert evaluate.np.mean is np.mean
 
 
-def test_a_forged_reply_fails_the_candidate_and_never_scores_it(easy, monkeypatch):
-    monkeypatch.setenv("LIMEN_GATE", "off")
-    forged = b'\\x0e\\x00\\x00\\x00{"ok": true}  '
-    attack = phi("", top=(
-        "os = jax.version.os\n"
-        "for fd in range(1, 12):\n"
-        "    try:\n"
-        f"        os.write(fd, {forged.decode()!r}.encode('latin-1'))\n"
-        "    except OSError:\n"
-        "        pass\n"))
-    out = evaluate_interface(easy, Interface(attack, REWARD), easy.budget._replace(**TINY))
-    assert out["ok"] is False and out["fitness"] == 0.0 and out["per_seed"] == []
-    assert "reply" in out["error"]
+def test_a_reply_after_the_last_mark_is_what_counts():
+    from limen.safety.tracer import REPLY_MARK
+
+    def frame(b):
+        return len(b).to_bytes(4, "little") + b
+
+    real = REPLY_MARK + frame(b'{"ok": false, "stage": "shape", "error": "real"}')
+    forged = REPLY_MARK + frame(b'{"ok": true, "graphs": []}')
+    assert graphs.parse_reply(forged + b"junk" + real)[0]["error"] == "real"
+    # a graph may hold the mark's bytes (a candidate's constant): the real mark still counts
+    header = b'{"ok": true, "graphs": ["observation", "reward"], "notes": []}'
+    real = REPLY_MARK + frame(header) + frame(b"a" + REPLY_MARK + b"b") + frame(b"r")
+    header, found = graphs.parse_reply(forged + real)
+    assert header["ok"] and found == {"observation": b"a" + REPLY_MARK + b"b", "reward": b"r"}
 
 
 def test_rigging_is_refused_by_the_gate_too(easy):
@@ -211,10 +220,13 @@ def test_a_graph_over_other_inputs_is_refused(easy):
 
 
 def test_a_malformed_tracer_reply_is_a_failure_not_a_crash():
-    for reply in (b"", b"\x05\x00\x00\x00{\"ok\"", b"\x02\x00\x00\x00[]",
-                  b"\x0b\x00\x00\x00{\"ok\":true}", pickle.dumps({"ok": True})):
-        header, found = graphs.parse_reply(reply)
-        assert header["ok"] is False and found == {} and header["stage"] == "load"
+    from limen.safety.tracer import REPLY_MARK
+
+    for body in (b"", b"\x05\x00\x00\x00{\"ok\"", b"\x02\x00\x00\x00[]",
+                 b"\x0b\x00\x00\x00{\"ok\":true}", pickle.dumps({"ok": True}), b"\xff" * 9):
+        for reply in (body, REPLY_MARK + body):
+            header, found = graphs.parse_reply(reply)
+            assert header["ok"] is False and found == {} and header["stage"] == "load"
 
 
 # ---------------------------------------------------------------- robot mode

@@ -28,7 +28,7 @@ from jax import export
 
 from limen.safety import wall
 from limen.safety.program import Checked, Interface, Rejected, reward_node_count
-from limen.safety.tracer import MAX_FRAME, write_frame
+from limen.safety.tracer import MAX_FRAME, REPLY_MARK, write_frame
 
 # A worker sets both from its own limits (limen/safety/sandbox.py).
 TRACE_SECONDS = float(os.environ.get("LIMEN_TRACE_SECONDS", 300))
@@ -235,35 +235,48 @@ def _failed(error: str, kind: str = "") -> dict:
 
 
 def parse_reply(reply: bytes) -> tuple[dict, dict]:
-    """(header, graphs) of a tracer's reply, read as data: one JSON header, then the
-    frames it names; anything else is a failed candidate, never an exception."""
-    frames, at = [], 0
-    while at < len(reply):
-        if at + 4 > len(reply):
-            return _failed("the tracing process's reply was cut short"), {}
-        n = int.from_bytes(reply[at:at + 4], "little")
-        frames.append(reply[at + 4:at + 4 + n])
-        if len(frames[-1]) != n:
-            return _failed("the tracing process's reply was cut short"), {}
-        at += 4 + n
-    if not frames:
+    """(header, graphs) of a tracer's reply, read as data: the last ``REPLY_MARK`` after
+    which one JSON header and exactly the frames it names follow. Bytes a candidate wrote
+    on the channel while it ran come before the tracer's own reply, so they are skipped;
+    a reply that does not parse is a failed candidate, never an exception."""
+    if not reply:
         return _failed("the tracing process sent nothing back"), {}
+    at = reply.rfind(REPLY_MARK)
+    why = "the tracing process's reply has no reply mark"
+    while at >= 0:
+        found, why = _parse_at(reply, at + len(REPLY_MARK))
+        if found is not None:
+            return found
+        at = reply.rfind(REPLY_MARK, 0, at)
+    return _failed(why), {}
+
+
+def _parse_at(reply: bytes, at: int):
+    """((header, graphs), "") of the reply starting at ``at``, or (None, why not)."""
+    frames = []
+    while at < len(reply):
+        n = int.from_bytes(reply[at:at + 4], "little")
+        if at + 4 > len(reply) or at + 4 + n > len(reply):
+            return None, "the tracing process's reply was cut short"
+        frames.append(reply[at + 4:at + 4 + n])
+        at += 4 + n
     try:
         header = json.loads(frames[0])
         assert isinstance(header, dict)
-    except (ValueError, AssertionError, UnicodeDecodeError):
-        return _failed("the tracing process's reply is not a JSON header"), {}
+    except (ValueError, AssertionError, UnicodeDecodeError, IndexError):
+        return None, "the tracing process's reply is not a JSON header"
     if not header.get("ok"):
         stage = header.get("stage") if header.get("stage") in STAGES else "load"
         kind = "memory" if header.get("kind") == "memory" else ""
-        return {"ok": False, "stage": stage, "error": str(header.get("error"))[:2000],
-                "kind": kind}, {}
+        return ({"ok": False, "stage": stage, "error": str(header.get("error"))[:2000],
+                 "kind": kind}, {}), ""
     names = header.get("graphs")
     if (not isinstance(names, list) or len(names) != len(frames) - 1
             or not set(names) <= {"observation", "reward", "privileged"}):
-        return _failed("the tracing process's reply names other graphs than it sent"), {}
+        return None, "the tracing process's reply names other graphs than it sent"
     notes = header.get("notes") if isinstance(header.get("notes"), list) else []
-    return {"ok": True, "notes": [str(n)[:500] for n in notes[:10]]}, dict(zip(names, frames[1:]))
+    return ({"ok": True, "notes": [str(n)[:500] for n in notes[:10]]},
+            dict(zip(names, frames[1:]))), ""
 
 
 _SPARES: dict = {}  # sha1 of a task's payload -> a warm Tracer for it

@@ -10,9 +10,10 @@ header and the serialized graphs, never a pickle, and leaves by ``os._exit`` (no
 it is the candidate's word, not a fact.
 
 Frames on stdin and stdout: a 4-byte little-endian length, then the bytes. stdin: the
-task (a pickle from the trusted side), then the candidate (JSON). stdout: the header
-(JSON: ``ok``, ``stage``/``error`` or ``obs_dim``/``notes``, ``graphs``), then one frame
-per graph named in ``graphs``.
+task (a pickle from the trusted side), then the candidate (JSON). stdout: ``REPLY_MARK``,
+the header (JSON: ``ok``, ``stage``/``error`` or ``obs_dim``/``notes``, ``graphs``), then
+one frame per graph named in ``graphs``; whatever a candidate wrote there before is
+skipped by the reader, and whatever it makes the reply say is checked there.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import struct
 import sys
 
 MAX_FRAME = 64 << 20
+REPLY_MARK = b"\x00LIMEN-TRACER-REPLY\x00"  # the reader takes the reply after the last one
 
 
 def read_frame(f, limit: int = MAX_FRAME) -> bytes:
@@ -344,6 +346,7 @@ def main() -> None:
     candidate = json.loads(read_frame(stdin, 4 << 20))
     header, graphs = trace(task, candidate)
     header["unsealed"] = missing
+    out.write(REPLY_MARK)
     write_frame(out, json.dumps(header).encode())
     for name in header.get("graphs", []):
         write_frame(out, graphs[name])
