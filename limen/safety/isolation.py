@@ -133,6 +133,20 @@ def cap_tasks(tasks: int, own_user_namespace: bool) -> str:
     return f"RLIMIT_NPROC {cap} tasks in the worker's own user namespace"
 
 
+_PR_SET_NO_NEW_PRIVS = 38
+
+
+def no_new_privileges() -> str:
+    """No new privileges for this process and all it starts, for good: nothing it runs
+    gains a setuid binary's or a file capability's powers. Capabilities a root worker has
+    are kept: bubblewrap needs them to build a tracer's namespaces as root (it was tried:
+    without them it cannot write the tracer's uid map). Returns what it did."""
+    libc = ctypes.CDLL(None, use_errno=True)
+    if libc.prctl(_PR_SET_NO_NEW_PRIVS, 1, 0, 0, 0) != 0:
+        return f"no_new_privs refused: {os.strerror(ctypes.get_errno())}"
+    return "no_new_privs"
+
+
 def become_subreaper() -> None:
     """Orphans of a job's processes come back to the worker, where the watchdog sees them."""
     try:

@@ -79,7 +79,8 @@ def _isolate(setup: dict) -> dict:
     own_userns = net.startswith("none") and os.geteuid() != 0
     isolation.become_subreaper()
     isolation.exit_with_parent(setup["parent"])
-    return {"network": net, "tasks": isolation.cap_tasks(setup["tasks"], own_userns)}
+    tasks = isolation.cap_tasks(setup["tasks"], own_userns)
+    return {"network": net, "tasks": tasks, "privileges": isolation.no_new_privileges()}
 
 
 def _plain(value):
