@@ -348,3 +348,23 @@ def test_bubblewrap_missing_is_said_and_unsafe_must_be_asked_for(monkeypatch):
 def test_seccomp_program_is_well_formed():
     prog = wall.seccomp_program()
     assert len(prog) % 8 == 0 and 8 < len(prog) // 8 < 4096
+
+
+def test_a_trace_done_before_is_read_back_and_a_damaged_one_traced_anew(easy, tmp_path,
+                                                                        monkeypatch):
+    monkeypatch.setenv("LIMEN_TRACE_CACHE", str(tmp_path / "traces"))
+    iface = Interface(easy.default_observation, easy.default_reward)
+    first = check(easy, iface)
+    started = []
+    real = graphs.Tracer
+    monkeypatch.setattr(graphs, "Tracer", lambda payload: started.append(1) or real(payload))
+    graphs._SPARES.clear()
+    again = check(easy, iface)
+    assert started == [] and again.obs_dim == first.obs_dim
+    trans = _transitions(easy)
+    same = np.asarray(jax.vmap(again.get_observation)(trans[0]))
+    assert np.array_equal(same, np.asarray(jax.vmap(first.get_observation)(trans[0])))
+    (reply,) = (tmp_path / "traces").glob("*.reply")
+    reply.write_bytes(reply.read_bytes()[:-10])  # cut short: not a reply any more
+    check(easy, iface)
+    assert started == [1]

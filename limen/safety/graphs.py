@@ -23,6 +23,7 @@ import sys
 import tempfile
 import threading
 from dataclasses import dataclass
+from pathlib import Path
 
 from jax import export
 
@@ -198,7 +199,8 @@ class Tracer:
         except OSError:
             pass
 
-    def trace(self, candidate: dict, seconds: float = TRACE_SECONDS) -> tuple[dict, dict]:
+    def trace(self, candidate: dict, seconds: float = TRACE_SECONDS) -> tuple[dict, dict, bytes]:
+        """(header, graphs, the reply's bytes) of this process's one candidate."""
         try:
             write_frame(self.proc.stdin, json.dumps(candidate).encode())
             self.proc.stdin.close()
@@ -209,7 +211,7 @@ class Tracer:
             self.kill()
             self._reader.join(5)
             return _failed(f"ran longer than {seconds:.0f} s while tracing and was stopped",
-                           "timeout"), {}
+                           "timeout"), {}, b""
         try:
             self.proc.wait(5)
         except subprocess.TimeoutExpired:
@@ -217,8 +219,8 @@ class Tracer:
         reply = bytes(self._reply)
         if self.proc.returncode != 0 and not reply:
             return _failed(f"the tracing process ended with status {self.proc.returncode}: "
-                           f"{self._log_tail()}", "crash"), {}
-        return parse_reply(reply)
+                           f"{self._log_tail()}", "crash"), {}, b""
+        return (*parse_reply(reply), reply)
 
     def _log_tail(self, n: int = 600) -> str:
         try:
@@ -240,7 +242,7 @@ def parse_reply(reply: bytes) -> tuple[dict, dict]:
     on the channel while it ran come before the tracer's own reply, so they are skipped;
     a reply that does not parse is a failed candidate, never an exception."""
     if not reply:
-        return _failed("the tracing process sent nothing back"), {}
+        return _failed("the tracing process sent nothing back", "reply"), {}
     at = reply.rfind(REPLY_MARK)
     why = "the tracing process's reply has no reply mark"
     while at >= 0:
@@ -248,7 +250,7 @@ def parse_reply(reply: bytes) -> tuple[dict, dict]:
         if found is not None:
             return found
         at = reply.rfind(REPLY_MARK, 0, at)
-    return _failed(why), {}
+    return _failed(why, "reply"), {}
 
 
 def _parse_at(reply: bytes, at: int):
@@ -282,10 +284,74 @@ def _parse_at(reply: bytes, at: int):
 _SPARES: dict = {}  # sha1 of a task's payload -> a warm Tracer for it
 
 
+def trace_cache_dir() -> Path:
+    """Where replies of finished traces are kept (``LIMEN_TRACE_CACHE``, ``off`` for none;
+    else beside the XLA cache): a candidate traced before, by any process, needs no tracing process. Only
+    workers write it, as they write the XLA cache; a reply read back is checked as a
+    fresh one is, so a damaged file fails its candidate and nothing else."""
+    if os.environ.get("LIMEN_TRACE_CACHE"):
+        return Path(os.environ["LIMEN_TRACE_CACHE"])
+    xla = os.environ.get("JAX_COMPILATION_CACHE_DIR")
+    if xla:
+        return Path(xla.rstrip("/") + "-traces")
+    from limen.task import compile_cache_dir
+    return compile_cache_dir().parent / "traces"
+
+
+def _code_version() -> str:
+    """The tracing code's own hash: a change to the gate or the tracer traces anew."""
+    import jax
+
+    here = Path(__file__).parent
+    digest = hashlib.sha256(jax.__version__.encode())
+    for name in ("tracer.py", "program.py", "module_refs.py", "graphs.py"):
+        digest.update((here / name).read_bytes())
+    return digest.hexdigest()
+
+
+def _cached_reply(key: str) -> bytes | None:
+    try:
+        return (trace_cache_dir() / f"{key}.reply").read_bytes()
+    except OSError:
+        return None
+
+
+def _keep_reply(key: str, reply: bytes) -> None:
+    folder = trace_cache_dir()
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        part = folder / f"{key}.{os.getpid()}.part"
+        part.write_bytes(reply)
+        part.replace(folder / f"{key}.reply")  # whole or not at all
+    except OSError:
+        pass  # a cache that cannot be written costs a trace next time, nothing else
+
+
 def run_tracer(payload: bytes, candidate: dict) -> tuple[dict, dict]:
     """Trace one candidate in a fresh process (a spare warmed for this task if there is
-    one). ``LIMEN_TRACER_SPARE=1`` (an evolution's workers) starts the next one at once,
-    so its start-up overlaps this candidate's training."""
+    one), or read the reply of the same trace from the cache. ``LIMEN_TRACER_SPARE=1``
+    (an evolution's workers) starts the next process at once, so its start-up overlaps
+    this candidate's training."""
+    global _VERSION
+    _VERSION = _VERSION or _code_version()
+    ask = json.dumps(candidate, sort_keys=True).encode()
+    cache_key = hashlib.sha256(_VERSION.encode() + payload + b"\0" + ask).hexdigest()
+    keep = os.environ.get("LIMEN_TRACE_CACHE") != "off"
+    cached = _cached_reply(cache_key) if keep else None
+    if cached is not None:
+        header, found = parse_reply(cached)
+        if not header.get("kind"):  # else a damaged file: traced anew
+            return header, found
+    header, found, reply = _trace_fresh(payload, candidate)
+    if keep and not header.get("kind"):  # a rejection is as lasting as a success
+        _keep_reply(cache_key, reply)
+    return header, found
+
+
+_VERSION = ""
+
+
+def _trace_fresh(payload: bytes, candidate: dict):
     key = hashlib.sha1(payload).hexdigest()
     tracer = _SPARES.pop(key, None)
     if tracer is None or tracer.proc.poll() is not None:
@@ -393,7 +459,7 @@ def traced_interface(task, interface: Interface, transitions, gate: bool | None 
     header, graphs = run_tracer(inputs.payload, {"observation": interface.observation,
                                                  "reward": interface.reward, "gate": gate})
     if not header["ok"]:
-        if header.get("kind"):
+        if header.get("kind") in ("memory", "timeout", "crash"):
             raise Contained(header["kind"], header["error"])
         raise Rejected(header["stage"], header["error"])
     if "observation" not in graphs or "reward" not in graphs:
