@@ -12,12 +12,14 @@ out=$1
 . bench/device_setup.sh > "$out/setup.log" 2>&1 || { cat "$out/setup.log"; exit 1; }
 nvidia-smi --query-gpu=name --format=csv,noheader | tee "$out/device.txt"
 python3 -c "import jax; print(jax.__version__, jax.devices())" | tee -a "$out/device.txt"
-iface=results/runs/go1-push-robot-seeded/code/c0001.py
-flags="--task go1-push --observe robot --interface $iface --no-sandbox --json --seed 0 --full-steps 6000000 --cascade-steps 3000000 --cascade-threshold 0"
+iface=$PWD/results/runs/go1-push-robot-seeded/code/c0001.py
+flags="eval --task go1-push --observe robot --interface $iface --json --seed 0 --full-steps 6000000 --cascade-steps 3000000 --cascade-threshold 0"
 base=$PYTHONPATH
 for v in new old; do
-  if [ $v = old ]; then export PYTHONPATH=/tmp/site:$PWD/old; else export PYTHONPATH=$base; fi
+  # from the tree's own folder: `python3 -m` puts the working folder first on the path
+  if [ $v = old ]; then export PYTHONPATH=/tmp/site:$PWD/old; cd old; else export PYTHONPATH=$base; fi
   ( time timeout 270 python3 -m limen.cli $flags ) > "$out/$v.json" 2> "$out/$v.log"
+  [ $v = old ] && cd ..
   tail -c 600 "$out/$v.log"
   python3 - "$out/$v.json" <<'PY'
 import json, sys

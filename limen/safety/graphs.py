@@ -140,7 +140,7 @@ def task_inputs(task, states, actions) -> Inputs:
     if task.sense is not None:
         sensed = jax.eval_shape(task.sense, one)
         sensors = {n: _plain(s) for n, s in sensed.sensors.items()}
-    platform = jax.default_backend()
+    platform = export_platform()
     payload = pickle.dumps({
         "state": visible, "key_leaves": keys, "key_impl": str(jax.config.jax_default_prng_impl),
         "has_sim": "sim" in getattr(one, "_fields", ()), "action": action, "sensors": sensors,
@@ -152,6 +152,18 @@ def task_inputs(task, states, actions) -> Inputs:
         _INPUTS.pop(next(iter(_INPUTS)))
     _INPUTS[key] = (task, states, inputs)
     return inputs
+
+
+def export_platform() -> str:
+    """The platform name ``jax.export`` lowers for: the default device's, with ``gpu``
+    (what JAX calls both) said as ``cuda`` or ``rocm``."""
+    import jax
+
+    device = jax.devices()[0]
+    if device.platform != "gpu":
+        return device.platform
+    version = str(getattr(device.client, "platform_version", "")).lower()
+    return "rocm" if "rocm" in version or "hip" in version else "cuda"
 
 
 def _portable(value):
