@@ -23,6 +23,7 @@ import sys
 import tempfile
 import threading
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 
 from jax import export
@@ -310,6 +311,7 @@ def trace_cache_dir() -> Path:
     return compile_cache_dir().parent / "traces"
 
 
+@lru_cache(maxsize=1)
 def _code_version() -> str:
     """The tracing code's own hash: a change to the gate or the tracer traces anew."""
     import jax
@@ -344,10 +346,8 @@ def run_tracer(payload: bytes, candidate: dict) -> tuple[dict, dict]:
     one), or read the reply of the same trace from the cache. ``LIMEN_TRACER_SPARE=1``
     (an evolution's workers) starts the next process at once, so its start-up overlaps
     this candidate's training."""
-    global _VERSION
-    _VERSION = _VERSION or _code_version()
     ask = json.dumps(candidate, sort_keys=True).encode()
-    cache_key = hashlib.sha256(_VERSION.encode() + payload + b"\0" + ask).hexdigest()
+    cache_key = hashlib.sha256(_code_version().encode() + payload + b"\0" + ask).hexdigest()
     keep = os.environ.get("LIMEN_TRACE_CACHE") != "off"
     cached = _cached_reply(cache_key) if keep else None
     if cached is not None:
@@ -358,9 +358,6 @@ def run_tracer(payload: bytes, candidate: dict) -> tuple[dict, dict]:
     if keep and not header.get("kind"):  # a rejection is as lasting as a success
         _keep_reply(cache_key, reply)
     return header, found
-
-
-_VERSION = ""
 
 
 def _trace_fresh(payload: bytes, candidate: dict):
