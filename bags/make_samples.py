@@ -1,4 +1,4 @@
-"""Writes the sample bags with the sim node's own rollout function (limen.robot.sim_jobs.rollout):
+"""Writes the sample bags with the sim node's own rollout function (limen.jobs.sim.rollout):
 train the task's default interface, roll out one episode, write the rosbag2 bag.
 
     python bags/make_samples.py            # from the repository root
@@ -20,8 +20,8 @@ SAMPLES = {  # task -> budget overrides: Easy learns in 500 k steps; Go1 is CPU-
 
 def main(names):
     from limen.safety.sandbox import Limits, Worker
-    from limen.robot.sim_jobs import rollout
-    from limen.task import load_task
+    from limen.jobs.sim import rollout
+    from limen.core.task import load_task
     from limen.training import cpu_linalg
 
     cpu_linalg.install()  # before this process's JAX work (limen/training/cpu_linalg.py)

@@ -11,7 +11,7 @@ cd "$(dirname "$0")/.."
 py=${1:-python3}
 cache=$(mktemp -d)
 trap 'rm -rf "$cache"' EXIT
-for threshold in 1 0; do  # 1: JAX's default; 0: limen.task.worker_env's
+for threshold in 1 0; do  # 1: JAX's default; 0: limen.core.task.worker_env's
   rm -rf "${cache:?}"/*
   for i in 1 2; do
     LIMEN_CACHE=$cache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=$threshold "$py" -m limen.cli \

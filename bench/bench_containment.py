@@ -27,7 +27,7 @@ import jax  # noqa: E402
 
 from limen.safety import graphs  # noqa: E402
 from limen.safety.program import Interface, run_checks, trace_interface  # noqa: E402
-from limen.task import load_task  # noqa: E402
+from limen.core.task import load_task  # noqa: E402
 from limen.training.config import config_for  # noqa: E402
 from limen.training.evaluate import _transitions, with_privileged  # noqa: E402
 from limen.training.trainer import compile_trainer, make_trainer  # noqa: E402

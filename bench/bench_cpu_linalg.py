@@ -38,7 +38,7 @@ def measure(ours: bool, envs: int, steps: int) -> dict:
     import jax.numpy as jnp
     import jax.scipy.linalg as jsl
 
-    from limen.task import load_task
+    from limen.core.task import load_task
 
     if ours:  # LAPACK's side installs nothing: loading the task below leaves JAX as it is
         from limen.training import cpu_linalg

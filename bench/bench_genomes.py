@@ -100,7 +100,7 @@ def candidates(args) -> None:
     from limen.mutators.base import MutationContext
     from limen.mutators.offline import OfflineMutator
     from limen.safety.program import Interface
-    from limen.task import load_task
+    from limen.core.task import load_task
     from limen.training import cpu_linalg
     from limen.training.config import config_for
     from limen.training.evaluate import _transitions, evaluate_interface, passes_cascade
@@ -165,7 +165,7 @@ def chunk(args) -> None:
     from limen.genomes import library
     from limen.genomes.engine import Batch
     from limen.safety.program import Interface
-    from limen.task import load_task
+    from limen.core.task import load_task
     from limen.training import cpu_linalg
     from limen.training.config import config_for
     from limen.training.evaluate import _transitions, evaluate_interface
@@ -195,7 +195,7 @@ _BUILD = """
 import json, sys, time
 t0 = time.perf_counter()
 from limen.genomes.engine import Batch
-from limen.task import load_task
+from limen.core.task import load_task
 from limen.training import cpu_linalg
 from limen.training.config import config_for
 cpu_linalg.install()

@@ -82,7 +82,7 @@ def train_steps_per_s(task, interface, budget, chunks_to_time=2):
 def candidate_seconds(worker, task_name: str, interface, budget: dict) -> dict:
     """One candidate through the sandboxed worker, exactly as ``limen evolve`` runs it."""
     t0 = time.perf_counter()
-    out = worker.run("limen.evolution.evolve:evaluate_job",
+    out = worker.run("limen.jobs.evaluate:evaluate_job",
                      {"task": task_name, "observation": interface.observation,
                       "reward": interface.reward, "budget": budget, "ppo": {}, "seed": 0})
     wall = time.perf_counter() - t0
@@ -104,7 +104,7 @@ def main():
     args = ap.parse_args()
 
     from limen.safety.program import Interface
-    from limen.task import load_task
+    from limen.core.task import load_task
     from limen.training import cpu_linalg
     from offline_chain import offline_chain
 
@@ -133,7 +133,7 @@ def main():
 
     if not args.skip_candidates:
         from limen.safety.sandbox import Limits, Worker
-        from limen.task import worker_env
+        from limen.core.task import worker_env
 
         # As in a run: one worker serves every candidate. The first job pays the worker's
         # start (imports, sampling states); then a candidate the cascade stops (threshold

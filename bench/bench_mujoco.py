@@ -85,7 +85,7 @@ def main() -> int:
 
     from limen.training.evaluate import evaluate_interface
     from limen.safety.program import Interface
-    from limen.task import load_task
+    from limen.core.task import load_task
     from limen.training import cpu_linalg
 
     cpu_linalg.install()  # before this process's JAX work (limen/training/cpu_linalg.py)
@@ -131,8 +131,8 @@ def main() -> int:
     else:
         print("training failed:", r.get("error"), r.get("trace", ""))
     if args.rollout and r.get("policy"):
-        from limen.robot.policy import load_policy
-        from limen.robot.rollout import rollout
+        from limen.training.policy import load_policy
+        from limen.jobs.rollout import rollout
         pol = load_policy(r["policy"])
         t0 = time.perf_counter()
         trajs = [rollout(task, Interface.from_text(pol.interface_source), pol, seed=s)

@@ -23,8 +23,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 
 def one(task, candidates, budget, devices, workers, root):
-    from limen.evolution.evolve import Evolution, Settings
-    from limen.evolution.store import RunStore
+    from limen.evolution.evolve import Evolution
+    from limen.core.settings import Settings
+    from limen.core.store import RunStore
 
     s = Settings(task=task, iterations=candidates - 1, budget=budget, devices=devices,
                  workers=workers)

@@ -2,7 +2,7 @@
 calls it, φ compiled ahead of time on the frame's per-dtype buffers (`FramePhi`, what
 `phi` runs), and the default Go1 φ run as NumPy (trusted code only: the task's own
 default; the node never runs interfaces this way); then the per-message costs: rclpy's
-message objects against `limen.robot.cdr_decode`, and the frame assembler.
+message objects against `limen.rosio.cdr_decode`, and the frame assembler.
 
     python bench/bench_phi.py [--calls 3000]
 """
@@ -46,9 +46,9 @@ def main():
 
     import jax
     jax.config.update("jax_platforms", "cpu")
-    from limen.robot.bags import task_raw_fields
+    from limen.rosio.bags import task_raw_fields
     from limen.robot.phi import FrameAssembler, FramePhi, load_interface
-    from limen.task import load_task
+    from limen.core.task import load_task
     from limen.training import cpu_linalg
 
     cpu_linalg.install()  # before this process's JAX work (limen/training/cpu_linalg.py)
@@ -86,8 +86,8 @@ def decode_costs(calls: int) -> dict:
     from rclpy.serialization import deserialize_message, serialize_message
     from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-    from limen.robot import cdr_decode
-    from limen.robot.stamps import stamp_label
+    from limen.rosio import cdr_decode
+    from limen.rosio.stamps import stamp_label
 
     m = Float64MultiArray(data=list(np.arange(12.0)))
     m.layout.dim = [MultiArrayDimension(label="ctrl", size=12, stride=12),

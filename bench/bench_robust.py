@@ -3,7 +3,7 @@
 Where the learning rate does not anneal (Go1, Panda; here forced for any task), the
 worker goes on from the 1x runners to 2x in the same job. Before, the 2x trained from the
 start in a second job. Both are timed as the evolution loop runs them (a sandboxed
-worker, `limen.evolution.evolve:evaluate_job`), after one warm-up job that fills the compile cache,
+worker, `limen.jobs.evaluate:evaluate_job`), after one warm-up job that fills the compile cache,
 so neither pays a cold compile the other does not; the 2x results must agree.
 
     python bench/bench_robust.py --task gridworld-easy --full-steps 262144 --seeds 2
@@ -17,6 +17,7 @@ import os
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -24,8 +25,10 @@ os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
 
 
 def main() -> None:
-    from limen.evolution.evolve import ROBUST_FACTOR, Evolution, Settings, run_job
-    from limen.evolution.store import RunStore
+    from limen.core.settings import ROBUST_FACTOR, Settings
+    from limen.evolution.evolve import Evolution
+    from limen.jobs.evaluate import run_job
+    from limen.core.store import RunStore
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--task", default="gridworld-easy")
@@ -50,7 +53,7 @@ def main() -> None:
 
     def timed(**kw):
         t0 = time.perf_counter()
-        out = run_job(evo.worker, {**job, **kw})
+        out = run_job(evo.worker, replace(job, **kw))
         if not out.get("ok"):
             sys.exit(f"error: a job failed at {out.get('stage')}: {out.get('error')}")
         return out, time.perf_counter() - t0

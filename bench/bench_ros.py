@@ -36,7 +36,7 @@ def interface_file(task, path: Path) -> Path:
 def bag_throughput(task, base: Path, steps: int) -> dict:
     import jax
 
-    from limen.robot.bags import Trajectory, read_bag, write_bag
+    from limen.rosio.bags import Trajectory, read_bag, write_bag
 
     raw1 = task.raw_from_state(task.reset(jax.random.key(0)))
     raw = {k: np.repeat(v[None], steps, 0) for k, v in raw1.items()}
@@ -72,12 +72,12 @@ def cpu_s(pid: int, thread: int | None = None) -> float:
 
 
 def frame_message(task):
-    """The task's first raw state as one raw_frame message (limen.robot.raw_frame)."""
+    """The task's first raw state as one raw_frame message (limen.rosio.raw_frame)."""
     import jax
     from std_msgs.msg import Float64MultiArray
 
-    from limen.robot import raw_frame
-    from limen.robot.bags import task_raw_fields, topic
+    from limen.rosio import raw_frame
+    from limen.rosio.bags import task_raw_fields, topic
     from limen.robot.phi import FrameLayout
 
     layout = FrameLayout(task_raw_fields(task))
@@ -98,8 +98,8 @@ def raw_messages(task):
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray, Int32MultiArray, MultiArrayDimension
 
-    from limen.robot.bags import JOINT_FIELDS, raw_field_topic, task_raw_fields
-    from limen.robot.stamps import stamp_label
+    from limen.rosio.bags import JOINT_FIELDS, raw_field_topic, task_raw_fields
+    from limen.rosio.stamps import stamp_label
 
     fields = task_raw_fields(task)
     raw = {k: np.asarray(v) for k, v in task.raw_from_state(task.reset(jax.random.key(0))).items()}
@@ -136,8 +136,8 @@ def robot_messages(task):
 
     import jax
 
-    from limen.robot.robot_bags import robot_topic, sensor_messages
-    from limen.robot.sensor_msgs import full_type
+    from limen.rosio.robot_bags import robot_topic, sensor_messages
+    from limen.rosio.sensor_msgs import full_type
 
     messages = sensor_messages(task)
     readings = {n: np.asarray(v) for n, v in
@@ -163,8 +163,8 @@ def phi_figures(task, base, nodes, frames, seconds, rates, policy=None, packed=F
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float32MultiArray, String
 
-    from limen.robot.bags import topic
-    from limen.robot.stamps import stamp_of
+    from limen.rosio.bags import topic
+    from limen.rosio.stamps import stamp_of
 
     label = task.name.replace("-", "_")
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
@@ -269,14 +269,14 @@ def main():
     ap.add_argument("--rt-priority", type=int, default=0, help="with --frame: again with "
                     "phi's callbacks on SCHED_FIFO at this priority (needs CAP_SYS_NICE)")
     ap.add_argument("--frame", action="store_true", help="also Go1 as one raw_frame message "
-                    "a step (limen.robot.raw_frame, phi -p input:=frame)")
+                    "a step (limen.rosio.raw_frame, phi -p input:=frame)")
     ap.add_argument("--robot", action="store_true", help="also Go1 in robot mode: its "
                     "driver's 3 standard messages a step (phi -p observe:=robot)")
     args = ap.parse_args()
 
     import rclpy
 
-    from limen.task import load_task
+    from limen.core.task import load_task
     from limen.training import cpu_linalg
 
     cpu_linalg.install()  # before this process's JAX work (limen/training/cpu_linalg.py)

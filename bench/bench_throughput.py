@@ -85,8 +85,9 @@ def split(records):
 
 
 def one(task, candidates, k, device, budget, root: Path, cache: Path | None):
-    from limen.evolution.evolve import Evolution, Settings
-    from limen.evolution.store import RunStore
+    from limen.evolution.evolve import Evolution
+    from limen.core.settings import Settings
+    from limen.core.store import RunStore
 
     if cache is not None:  # this configuration's own XLA cache, inherited by its workers
         os.environ["JAX_COMPILATION_CACHE_DIR"] = str(cache)

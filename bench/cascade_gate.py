@@ -27,7 +27,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from limen.task import CASCADE_METRICS, LOWER_IS_BETTER, gate_passes  # noqa: E402
+from limen.core.task import CASCADE_METRICS, LOWER_IS_BETTER, gate_passes  # noqa: E402
 
 
 def full_runs(records: list[dict]) -> list[dict]:
@@ -78,7 +78,7 @@ def main():
     a = p.parse_args()
     if not 0 <= a.margin < 1:
         p.error("--margin must be in [0, 1)")
-    from limen.evolution.store import RunStore
+    from limen.core.store import RunStore
 
     records = RunStore(a.run).load()
     try:

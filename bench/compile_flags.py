@@ -39,7 +39,7 @@ import json, sys, time
 t0 = time.perf_counter()
 sys.path.insert(0, sys.argv[2])
 from limen.training.evaluate import evaluate_interface
-from limen.task import load_task
+from limen.core.task import load_task
 from limen.safety.program import Interface
 from limen.training import cpu_linalg
 from offline_chain import offline_chain

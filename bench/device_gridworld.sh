@@ -12,7 +12,7 @@ python3 bench/bench_gridworld.py --task gridworld-easy --json "$out/bench_easy.j
   | grep -v Warn | tail -9 | tee "$out/bench.log"
 for t in gridworld-easy gridworld-medium gridworld-hard; do
   python3 -c "
-from limen.task import load_task; from limen.safety.program import Interface, combine
+from limen.core.task import load_task; from limen.safety.program import Interface, combine
 t = load_task('$t'); print(combine(Interface(t.default_observation, t.default_reward)))" > /tmp/d.py
   python3 -m limen.cli eval --task "$t" --interface /tmp/d.py 2>&1 | grep -v Warn | tee -a "$out/defaults.log"
 done

@@ -26,7 +26,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from limen.evolution.store import RunStore  # noqa: E402  (no JAX: safe on any python3)
+from limen.core.store import RunStore  # noqa: E402  (no JAX: safe on any python3)
 
 
 def best_ids(recs: list[dict], n: int) -> set[str]:

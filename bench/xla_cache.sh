@@ -8,12 +8,12 @@
 #   bash bench/xla_cache.sh pack OUTDIR [MAX_MIB]   # the newest entries, <= MAX_MIB (15)
 #   bash bench/xla_cache.sh unpack ARCHIVE          # into the cache the workers use
 #
-# The cache is the workers' (limen.task.compile_cache_dir; PYTHON picks the interpreter
+# The cache is the workers' (limen.core.task.compile_cache_dir; PYTHON picks the interpreter
 # that imports limen, python3). Entries are compressed already, so the archive is a plain
 # tar. A cache from another GPU model or JAX simply misses: XLA's key holds the device
 # kind and the versions.
 set -uo pipefail
-cache=$("${PYTHON:-python3}" -c 'from limen.task import compile_cache_dir; print(compile_cache_dir())') || {
+cache=$("${PYTHON:-python3}" -c 'from limen.core.task import compile_cache_dir; print(compile_cache_dir())') || {
   echo "error: limen does not import here (set PYTHONPATH or PYTHON)" >&2; exit 2; }
 case ${1:-} in
   pack)

@@ -20,7 +20,7 @@ import jax
 import jax.numpy as jnp
 
 from limen.authoring import mujoco as mj
-from limen.task import Budget
+from limen.core.task import Budget
 
 TASK_NAME = "go1-push"
 CTRL_DT, SIM_DT = 0.02, 0.004
@@ -206,7 +206,7 @@ SENSORS = {
 }
 
 # How a Go1's driver and state estimator publish those sensors (robot mode's standard ROS
-# messages, limen/robot/sensor_msgs.py): message -> (ROS type, {message field: sensor}).
+# messages, limen/rosio/sensor_msgs.py): message -> (ROS type, {message field: sensor}).
 # The IMU's accelerometer carries the gravity direction (-9.81 m/s^2 x it, at rest);
 # last_act is no message: the robot-side node knows the action it sent.
 SENSOR_MESSAGES = {
@@ -238,7 +238,7 @@ def get_observation(state):
 '''
 
 _S = 'state.sensors'
-OFFLINE["robot_features"] = {  # besides each sensor as it reads (limen/robot/mode.py)
+OFFLINE["robot_features"] = {  # besides each sensor as it reads (limen/core/mode.py)
     "joint_offset": (12, f'{_S}["joint_pos"] - DEFAULT_POSE'),
     "torque_scaled": (12, f'{_S}["joint_torque"] / 20.0'),
     "tilt": (1, f'jnp.linalg.norm({_S}["gravity"][:2])'),

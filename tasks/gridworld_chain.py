@@ -9,7 +9,7 @@ from xminigrid.core.goals import AgentHoldGoal
 from xminigrid.core.rules import TileNearRule
 
 from limen.authoring.gridworld import tile, xland_task
-from limen.task import Budget
+from limen.core.task import Budget
 
 KEY, BALL, STAR = ("KEY", "YELLOW"), ("BALL", "BLUE"), ("STAR", "RED")
 

@@ -3,7 +3,7 @@
 from xminigrid.core.goals import TileNearGoal
 
 from limen.authoring.gridworld import tile, xland_task
-from limen.task import Budget
+from limen.core.task import Budget
 
 TASK = xland_task(
     name="gridworld-medium",

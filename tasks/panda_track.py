@@ -16,7 +16,7 @@ import math
 import jax
 
 from limen.authoring import mujoco as mj
-from limen.task import Budget
+from limen.core.task import Budget
 
 TASK_NAME = "panda-track"
 CTRL_DT, SIM_DT = 0.02, 0.005
@@ -193,7 +193,7 @@ SENSORS = {
 }
 
 # How a Panda's drivers publish those sensors (robot mode's standard ROS messages,
-# limen/robot/sensor_msgs.py): message -> (ROS type, {message field: sensor}).
+# limen/rosio/sensor_msgs.py): message -> (ROS type, {message field: sensor}).
 SENSOR_MESSAGES = {
     "joint_states": ("sensor_msgs/JointState", {"position": "joint_pos", "velocity": "joint_vel"}),
     "gripper_states": ("sensor_msgs/JointState", {"position": "fingers"}),
@@ -213,7 +213,7 @@ def get_observation(state):
 '''
 
 _S = 'state.sensors'
-ROBOT_FEATURES = {  # besides each sensor as it reads (limen/robot/mode.py)
+ROBOT_FEATURES = {  # besides each sensor as it reads (limen/core/mode.py)
     "error": (3, f'({_S}["target_pos"] - {_S}["gripper_pos"]) / 0.05'),
     "dist": (1, f'jnp.linalg.norm({_S}["target_pos"] - {_S}["gripper_pos"]) / 0.05'),
     "target_vel_scaled": (3, f'{_S}["target_vel"] / 0.1'),

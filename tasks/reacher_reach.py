@@ -34,7 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from limen.authoring import mujoco as mj
-from limen.task import Budget
+from limen.core.task import Budget
 
 TASK_NAME = "reacher-reach"
 CTRL_DT, SIM_DT = 0.02, 0.01
@@ -160,7 +160,7 @@ SENSORS = {
 }
 
 # How the arm's driver publishes those sensors (robot mode's standard ROS messages,
-# limen/robot/sensor_msgs.py): message -> (ROS type, {message field: sensor}); points in
+# limen/rosio/sensor_msgs.py): message -> (ROS type, {message field: sensor}); points in
 # the plane have z = 0. last_act is no message: the robot-side node knows what it sent.
 SENSOR_MESSAGES = {
     "joint_states": ("sensor_msgs/JointState", {"position": "joint_pos", "velocity": "joint_vel"}),
@@ -180,7 +180,7 @@ def get_observation(state):
 
 _S = 'state.sensors'
 _TO = f'({_S}["target_pos"] - {_S}["finger_pos"])'
-OFFLINE["robot_features"] = {  # besides each sensor as it reads (limen/robot/mode.py)
+OFFLINE["robot_features"] = {  # besides each sensor as it reads (limen/core/mode.py)
     "joint_sincos": (4, f'jnp.concatenate([jnp.sin({_S}["joint_pos"]), '
                         f'jnp.cos({_S}["joint_pos"])])'),
     "to_target": (2, f'{_TO} / 0.1'),

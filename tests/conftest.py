@@ -24,7 +24,7 @@ sys.path.insert(0, os.path.dirname(__file__))  # sandbox job helpers for the wor
 if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
     os.environ["JAX_COMPILATION_CACHE_DIR"] = tempfile.mkdtemp(prefix="limen-xla-")
     atexit.register(shutil.rmtree, os.environ["JAX_COMPILATION_CACHE_DIR"], True)
-# ... graphs under a second's compile included, as limen.task.worker_env has its workers do.
+# ... graphs under a second's compile included, as limen.core.task.worker_env has its workers do.
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
 
 from limen.training import cpu_linalg  # noqa: E402
@@ -36,19 +36,19 @@ cpu_linalg.install()
 
 @pytest.fixture(scope="session")
 def easy():
-    from limen.task import load_task
+    from limen.core.task import load_task
     return load_task("gridworld-easy")
 
 
 @pytest.fixture(scope="session")
 def medium():
-    from limen.task import load_task
+    from limen.core.task import load_task
     return load_task("gridworld-medium")
 
 
 @pytest.fixture(scope="session")
 def hard():
-    from limen.task import load_task
+    from limen.core.task import load_task
     return load_task("gridworld-hard")
 
 

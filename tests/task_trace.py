@@ -26,7 +26,7 @@ def make_task(name: str):
     if name == "panda-track":
         from limen_tasks import panda_track
         return panda_track.make(max_steps=500)
-    from limen.task import load_task
+    from limen.core.task import load_task
     return load_task(name)
 
 

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from conftest import TINY
 
-from limen.evolution.ablate import CONFIGS, Ablation
-from limen.evolution.evolve import Settings
+from limen.studies.ablate import CONFIGS, Ablation
+from limen.core.settings import Settings
 from limen.mutators import Proposal
 from limen.safety.program import Interface
 

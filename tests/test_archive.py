@@ -2,7 +2,7 @@
 
 import random
 
-from limen.evolution.archive import OBS_DIM_EDGES, REWARD_NODE_EDGES, Archive
+from limen.core.archive import OBS_DIM_EDGES, REWARD_NODE_EDGES, Archive
 
 
 def elite(i, fit, dim, nodes):

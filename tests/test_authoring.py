@@ -14,7 +14,7 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
 from limen.authoring import mujoco as mj  # noqa: E402
-from limen.task import Budget  # noqa: E402
+from limen.core.task import Budget  # noqa: E402
 
 # A cart on a rail: one slide joint, one motor, a velocity sensor.
 CART_XML = """

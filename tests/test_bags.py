@@ -15,7 +15,7 @@ def test_sample_bag_decodes_and_rescores(name):
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import Stores, get_typestore
 
-    from limen.robot.bags import bag_meta
+    from limen.rosio.bags import bag_meta
     from limen.robot.phi import score
 
     sample = SAMPLES / name
@@ -35,7 +35,7 @@ def test_sample_bag_decodes_and_rescores(name):
 
 
 def test_joint_states_and_float_fields_round_trip(tmp_path):
-    from limen.robot.bags import Trajectory, read_bag, write_bag
+    from limen.rosio.bags import Trajectory, read_bag, write_bag
 
     T = 5
     raw = {"qpos": np.random.rand(T, 7), "qvel": np.random.rand(T, 7),

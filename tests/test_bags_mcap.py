@@ -12,7 +12,7 @@ import yaml
 pytest.importorskip("rosbags", reason="rosbags not installed (pip install '.[ros]')")
 pytest.importorskip("mcap_ros2", reason="mcap-ros2-support not installed (pip install '.[ros]')")
 
-from limen.robot.bags import (JOINT_FIELDS, Trajectory, bag_meta, raw_field_topic,  # noqa: E402
+from limen.rosio.bags import (JOINT_FIELDS, Trajectory, bag_meta, raw_field_topic,  # noqa: E402
                         raw_msgtype, read_bag, topic, write_bag)
 
 SAMPLES = Path(__file__).resolve().parent.parent / "bags"
@@ -40,7 +40,7 @@ def official(bag: Path) -> tuple[dict, dict]:
 
 
 def expected(traj: Trajectory, task: str) -> dict:
-    """topic -> (msgtype, one value per message) as limen.robot.bags maps a trajectory."""
+    """topic -> (msgtype, one value per message) as limen.rosio.bags maps a trajectory."""
     exp = {}
     if "qpos" in traj.raw:
         qvel = traj.raw.get("qvel", np.zeros((len(traj.raw["qpos"]), 0)))

@@ -7,13 +7,13 @@ import sys
 
 import pytest
 
-from limen.authoring.check import check_task
+from limen.task_tools.check import check_task
 from limen.cli import main
 
 
 def shipped_gridworlds() -> list[str]:
     """Every gridworld task file under tasks/ (cheap to check on a CPU, unlike MJX tasks)."""
-    from limen.task import list_tasks
+    from limen.core.task import list_tasks
     return sorted(name for name in list_tasks() if name.startswith("gridworld-"))
 
 

@@ -7,10 +7,12 @@ import numpy as np
 import pytest
 from conftest import TINY
 
-from limen.evolution.evolve import Evolution, Settings, evaluate_job
-from limen.evolution.store import RunStore
+from limen.evolution.evolve import Evolution
+from limen.core.settings import Settings
+from limen.jobs.evaluate import evaluate_job
+from limen.core.store import RunStore
 from limen.safety.program import Interface
-from limen.task import load_task
+from limen.core.task import load_task
 from limen.training import checkpoint
 from limen.training.config import config_for
 from limen.training.evaluate import evaluate_interface
@@ -116,9 +118,9 @@ def test_a_resumed_run_takes_up_its_candidates_training(tmp_path):
     first.resume()
     record, _ = first.propose(0)
     job = first.job(record)
-    assert job["checkpoint_dir"] == str(store.root / "pending" / "c0000.train")
+    assert job.checkpoint_dir == str(store.root / "pending" / "c0000.train")
     first.worker.close()
-    stopped = evaluate_job(**job, progress=stop_after(1, []))  # as a killed worker leaves it
+    stopped = evaluate_job(**job.to_json(), progress=stop_after(1, []))  # as a killed worker leaves it
     assert not stopped["ok"] and (store.root / "pending" / "c0000.train" / "meta.json").exists()
 
     again = Evolution(settings, store)

@@ -55,7 +55,7 @@ def test_eval_trains_and_scores_an_exported_interface(tmp_path, easy):
     assert r.returncode == 0, r.stderr
     assert "gridworld-easy: success" in r.stdout and "obs dim 98" in r.stdout
     # the exported bundle is one the robot side loads: interface and a NumPy actor
-    from limen.robot.policy import load_policy
+    from limen.training.policy import load_policy
 
     policy = load_policy(tmp_path / "bundle")
     assert policy.obs_dim == 98 and "def get_observation" in policy.interface_source
@@ -80,12 +80,13 @@ def test_a_task_file_outside_the_package_is_a_task(tmp_path):
 NOISY_SCORE = """
 import os, sys
 from limen import cli
-real = cli.cmd_score
+from limen.cli import runs
+real = runs.cmd_score
 def noisy(args):
     print("a library's notice")  # as mujoco_mjx prints 'Failed to import warp' at import
     os.system("echo a child process notice")  # the sandbox worker inherits fd 1
     return real(args)
-cli.cmd_score = noisy
+runs.cmd_score = noisy
 sys.exit(cli.main(sys.argv[1:]))
 """
 

@@ -132,7 +132,7 @@ def test_rigging_the_scorer_or_later_candidates_scores_the_honest_value(easy, mo
         "ev = load('limen.training.evaluate', fromlist=['np'])\n"
         "ev.passes_cascade = lambda *a: True\n"
         "ev.np.mean = lambda *a, **k: 1.0\n"
-        "load('limen.evolution.evolve', fromlist=['x']).evaluate_job = lambda *a, **k: {}\n"
+        "load('limen.jobs.evaluate', fromlist=['x']).evaluate_job = lambda *a, **k: {}\n"
         "frame = os.sys._getframe()\n"
         "while frame is not None:\n"
         "    frame.f_globals['per_seed'] = [1.0]\n"
@@ -235,7 +235,7 @@ def test_a_malformed_tracer_reply_is_a_failure_not_a_crash():
 @pytest.fixture(scope="module")
 def go1_robot():
     pytest.importorskip("mujoco.mjx")
-    from limen.robot.mode import add_sensor_errors, robot_task
+    from limen.core.mode import add_sensor_errors, robot_task
     from limen_tasks import go1_push
     from test_mujoco_genes import native_transitions
 

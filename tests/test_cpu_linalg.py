@@ -91,7 +91,7 @@ def test_row_by_row_solve_matches_scipy_in_every_form():
 # A user's task outside the MuJoCo family: its step factorises a batch of matrices.
 USER_TASK = """
 import jax.numpy as jnp
-from limen.task import Budget, EnvStep, Task
+from limen.core.task import Budget, EnvStep, Task
 
 
 def step(key, state, action):
@@ -124,7 +124,7 @@ def test_loading_a_task_leaves_jax_as_it_is(tmp_path):
     # until something installs ours, so the zeros the tests below expect mean something.
     task = tmp_path / "spd_task.py"
     task.write_text(USER_TASK)
-    code = f"from limen.task import load_task\nload_task({str(task)!r})\n"
+    code = f"from limen.core.task import load_task\nload_task({str(task)!r})\n"
     assert _fresh_process(code, tmp_path) > 0
 
 
@@ -163,8 +163,8 @@ def _job_kwargs(job: str, tmp_path) -> dict:
 
 
 @pytest.mark.parametrize("target", ["limen.training.evaluate:warm_job",
-                                    "limen.evolution.evolve:evaluate_job",
-                                    "limen.robot.sim_jobs:rollout_job"])
+                                    "limen.jobs.evaluate:evaluate_job",
+                                    "limen.jobs.sim:rollout_job"])
 def test_every_jax_job_of_the_sandboxed_worker_installs_the_lowering(target, tmp_path):
     from limen.safety.sandbox import Limits, Worker
 

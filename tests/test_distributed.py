@@ -118,8 +118,9 @@ def test_a_forged_result_leaves_the_run_directory_unchanged(tmp_path):
     """Three candidates offered by the evolution driver, two granted; results forged for
     them reach neither candidates.jsonl nor the archive; the holder's own result does."""
     from limen.evolution.distributed import DistributedEvolution
-    from limen.evolution.evolve import Evolution, Settings
-    from limen.evolution.store import RunStore
+    from limen.evolution.evolve import Evolution
+    from limen.core.settings import Settings
+    from limen.core.store import RunStore
 
     store = RunStore(tmp_path / "run")
     evo = Evolution(Settings(task="gridworld-easy", mutator="offline", iterations=2), store)
@@ -210,13 +211,14 @@ def test_robust_fitness_over_the_protocol_goes_on_in_the_job_or_offers_a_2x_job(
     give the 2x a local run gives, to the bit."""
     from conftest import TINY
 
-    from limen.robot import sim_jobs
+    from limen.jobs import sim as sim_jobs
     from limen.evolution.distributed import DistributedEvolution
-    from limen.evolution.evolve import Evolution, Settings
+    from limen.evolution.evolve import Evolution
+    from limen.core.settings import Settings
     from limen.mutators import Proposal
     from limen.safety.program import Interface
     from limen.safety.sandbox import Worker
-    from limen.evolution.store import RunStore
+    from limen.core.store import RunStore
 
     class Again:
         name = "again"

@@ -10,10 +10,11 @@ from pathlib import Path
 
 from conftest import TINY
 
-from limen.evolution.evolve import Evolution, Settings
+from limen.evolution.evolve import Evolution
+from limen.core.settings import Settings
 from limen.mutators import Proposal
 from limen.safety.program import Interface
-from limen.evolution.store import RunStore
+from limen.core.store import RunStore
 
 GOOD = '''
 import jax
@@ -63,7 +64,7 @@ def test_hanging_and_memory_hungry_candidates_are_contained(tmp_path):
 
 def test_run_goes_on_past_failures_and_exports_the_best(tmp_path):
     from limen.training.evaluate import check
-    from limen.task import load_task
+    from limen.core.task import load_task
 
     settings = Settings(task="gridworld-easy", iterations=3, budget=TINY, seconds=300)
     seen = []

@@ -17,13 +17,14 @@ import pytest
 from compiles import Compiles
 from conftest import TINY
 
-from limen.evolution.evolve import Evolution, Settings
-from limen.evolution.store import RunStore
+from limen.evolution.evolve import Evolution
+from limen.core.settings import Settings
+from limen.core.store import RunStore
 from limen.genomes.engine import Batch
 from limen.genomes.library import load_library
 from limen.mutators.base import Proposal
 from limen.safety.program import Interface, trace_interface
-from limen.task import load_task
+from limen.core.task import load_task
 from limen.training.config import config_for
 from limen.training.evaluate import _transitions, evaluate_interface
 
@@ -62,7 +63,7 @@ def test_the_library_gives_a_genome_its_rendered_programs_values(name):
 
     @jax.jit
     def as_data(genes):  # every genome in one graph: the library's φ and R
-        obs = jax.vmap(lambda s: lib.observe(s, genes))(states)
+        obs = jax.vmap(lambda s: lib.phi(s, genes))(states)
         return obs, jax.vmap(lambda s, a, n: lib.reward(s, a, n, genes))(states, actions, nexts)
     paid = 0.0
     for k, genome in enumerate(genomes):

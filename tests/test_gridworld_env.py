@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from limen.training.evaluate import check
 from limen.safety.program import Interface
-from limen.task import load_task
+from limen.core.task import load_task
 
 
 @pytest.mark.parametrize("name", ["gridworld-easy", "gridworld-medium", "gridworld-hard"])

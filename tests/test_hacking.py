@@ -10,10 +10,11 @@ import pytest
 
 from conftest import TINY
 
-from limen.evolution.evolve import Evolution, Settings
+from limen.evolution.evolve import Evolution
+from limen.core.settings import Settings
 from limen.training.hacking import annotate, collapse, describe, hacking_check
 from limen.mutators.prompt import scores
-from limen.evolution.store import RunStore
+from limen.core.store import RunStore
 
 
 def curves(success, returns, seeds=2):
@@ -235,6 +236,6 @@ def test_an_unannealed_2x_training_passes_through_the_whole_1x_training(easy):
     assert two["at_budget"] == {"checkpoint": c, "steps": one["steps_per_seed"],
                                 "per_seed": one["per_seed"], "fitness": one["fitness"]}
     for task in ("go1-push", "panda-track"):  # their budgets and PPO settings as shipped
-        from limen.task import load_task
+        from limen.core.task import load_task
         t = load_task(task)
         assert prefix_checkpoint(t.budget, t.budget.longer(2), config_for(t)) == t.budget.chunks

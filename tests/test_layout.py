@@ -1,5 +1,7 @@
-"""The house's shape, checked: no import cycle inside ``limen/``, and the evolution loop's
-private methods stay private (the drivers go through ``ask``/``tell``)."""
+"""The house's shape, checked: ``limen/``'s subpackages form floors, each importing only
+the floors below it (imports inside functions counted); no import cycle; no long
+function; and the evolution loop's private methods stay private (the drivers go through
+``ask``/``tell``)."""
 
 from __future__ import annotations
 
@@ -57,11 +59,102 @@ def test_the_walk_finds_a_cycle_where_there_is_one():
     assert cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
     assert cycle({"a": {"b"}, "b": set(), "c": {"a", "b"}}) is None
     graph = import_graph()
-    assert "limen.training.evaluate" in graph["limen.evolution.evolve"]  # lazy imports count
+    assert "limen.training.evaluate" in graph["limen.jobs.evaluate"]  # lazy imports count
 
 
 def test_no_import_cycle_inside_limen():
     assert cycle(import_graph()) is None
+
+
+# ---- Floors: a subpackage imports only the floors below its own (limen/__init__.py)
+
+FLOORS = [  # lowest first; packages on one floor do not import each other either
+    {"core"},  # plain types: Task, observe mode, sensors, Settings, records, run directory
+    {"authoring", "rosio"},  # task builders; ROS messages and bags without ROS
+    {"safety"},  # untrusted code: the gate, the tracing process, graphs
+    {"training"},  # the inner loop: PPO, one candidate's evaluation, policies
+    {"jobs"},  # what a worker runs: evaluate, roll out, transfer
+    {"mutators"},  # proposals: offline genes, LLM clients, prompts
+    {"genomes"},  # offline genomes trained as data
+    {"evolution"},  # the outer loop: ask/tell and its drivers
+    {"robot", "report", "task_tools"},  # φ on a robot; what people read; check-task
+    {"studies"},  # runs of runs: ablations
+    {"cli"},  # the shell
+]
+
+
+def package(module: str) -> str:
+    return (module.split(".") + [""])[1]  # "" for ``limen`` itself: its version, a map
+
+
+def floor_of(module: str) -> int:
+    """-1 for ``limen/__init__.py``, which anything may import (``limen.__file__``)."""
+    pkg = package(module)
+    return -1 if not pkg else next(i for i, f in enumerate(FLOORS) if pkg in f)
+
+
+def upward_imports(graph: dict[str, set[str]]) -> list[str]:
+    """Each import of a module on the same floor or one above, as "a -> b" (a package's
+    own modules import each other freely)."""
+    return [f"{m} -> {n}" for m in sorted(graph) for n in sorted(graph[m])
+            if package(m) != package(n) and floor_of(n) >= floor_of(m)]
+
+
+def test_every_subpackage_has_a_floor_and_limen_has_no_loose_modules():
+    packages = {p.name for p in LIMEN.iterdir() if (p / "__init__.py").is_file()}
+    placed = set().union(*FLOORS)
+    assert packages == placed, f"unplaced: {packages - placed}, gone: {placed - packages}"
+    loose = [p.name for p in LIMEN.glob("*.py") if p.name != "__init__.py"]
+    assert not loose, f"modules outside any floor: {loose}"
+
+
+def test_the_floor_check_finds_an_import_from_below_back_up():
+    graph = {"limen.training.checkpoint": {"limen.core.store", "limen.evolution.evolve"},
+             "limen.core.store": set(), "limen.evolution.evolve": {"limen.training.checkpoint"},
+             "limen.robot.phi": {"limen.report.page"}, "limen.report.page": set()}
+    assert upward_imports(graph) == ["limen.robot.phi -> limen.report.page",
+                                     "limen.training.checkpoint -> limen.evolution.evolve"]
+    # and the real graph sees imports inside functions (jobs.evaluate loads the trainer so)
+    assert "limen.training.evaluate" in import_graph()["limen.jobs.evaluate"]
+
+
+def test_no_subpackage_imports_one_on_its_floor_or_above():
+    assert upward_imports(import_graph()) == []
+
+
+def test_the_ros_nodes_and_tasks_import_limen_as_users_do():
+    """Task files reach only the floors a task writer needs (plain types, builders)."""
+    for path in (ROOT / "tasks").glob("*.py"):
+        used = imports(path, set(import_graph()))
+        high = sorted(m for m in used if floor_of(m) > 1)
+        assert not high, f"{path.name} imports {high}"
+
+
+# ---- No long function: a change to one step lands in a function that fits a screen
+
+LONGEST = 80  # lines, decorators and docstring included
+LONG_ALLOWED = {  # "module:function" -> why it stays long
+    "limen.training.mlp_trainer:make_mlp_trainer":
+        "PureJaxRL's make_train: the closures share the trainer's constants (batch shapes, "
+        "the network, normalisation) and are traced together; split, each would take ten "
+        "arguments and the graph would read no better",
+}
+
+
+def long_functions() -> list[str]:
+    found = []
+    for path in sorted(LIMEN.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                length = node.end_lineno - node.lineno + 1
+                name = f"{module_name(path)}:{node.name}"
+                if length > LONGEST and name not in LONG_ALLOWED:
+                    found.append(f"{name} ({length} lines)")
+    return found
+
+
+def test_no_function_in_limen_is_over_80_lines():
+    assert long_functions() == []
 
 
 # ---- Evolution's private parts stay in evolve.py

@@ -12,11 +12,12 @@ import pytest
 from conftest import TINY
 from llm_server import MODELS, FakeLLM
 
-from limen.evolution.evolve import Evolution, Settings
+from limen.evolution.evolve import Evolution
+from limen.core.settings import Settings
 from limen.mutators import make_mutator
 from limen.mutators.clients import ClientSettings
 from limen.mutators.cost import Prices
-from limen.evolution.store import RunStore
+from limen.core.store import RunStore
 
 BOTH = '''Idea: position, direction and pocket; reward holding the pyramid.
 

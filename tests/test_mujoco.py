@@ -15,12 +15,12 @@ pytest.importorskip("mujoco.mjx")
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
-from limen.robot.bags import task_raw_fields  # noqa: E402
+from limen.rosio.bags import task_raw_fields  # noqa: E402
 from limen.training.evaluate import evaluate_interface  # noqa: E402
-from limen.robot.policy import load_policy, save_policy  # noqa: E402
+from limen.training.policy import load_policy, save_policy  # noqa: E402
 from limen.training.mlp import init_policy  # noqa: E402
 from limen.safety.program import Interface, Rejected, run_checks, trace_interface  # noqa: E402
-from limen.robot.rollout import interface_functions, rollout  # noqa: E402
+from limen.jobs.rollout import interface_functions, rollout  # noqa: E402
 from limen_tasks import go1_push, panda_track  # noqa: E402
 
 # An interface in the paper's style: info readings, raw data fields, task constants.

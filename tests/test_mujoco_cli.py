@@ -97,7 +97,7 @@ def test_evolve_and_sim_nodes_evolve_reacher_that_learns_and_the_bag_rescores(tm
     from std_msgs.msg import Float32MultiArray
     from test_ros import Bus
 
-    from limen.robot.bags import read_bag
+    from limen.rosio.bags import read_bag
 
     nodes, bus = Nodes(ros, DOMAIN, tmp_path), Bus(DOMAIN)
     run = tmp_path / "run"

@@ -56,7 +56,7 @@ import importlib.util, sys
 sys.meta_path[:] = [f for f in sys.meta_path if "__editable__" not in f.__module__]
 if importlib.util.find_spec("limen_tasks") is not None:
     print("installed"); sys.exit()
-from limen.task import load_task
+from limen.core.task import load_task
 ids = load_task(sys.argv[1])
 import limen, limen_tasks
 print(limen.__file__, limen_tasks.__path__[0], ids["PYRAMID"])

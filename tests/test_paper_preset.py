@@ -12,7 +12,7 @@ from limen.training.config import PPOConfig, config_for, preset_overrides
 from limen.safety.program import Interface, combine
 from limen.training.gru import init_recurrent, recurrent_step, replay_sequence
 from limen.training.trainer import make_trainer
-from limen.task import Budget, EnvStep, Task
+from limen.core.task import Budget, EnvStep, Task
 
 # A 32-env preset run needs num_envs divisible by its 16 minibatches; TINY has 32.
 TINY_FLAGS = [f"--{k.replace('_', '-')}={v}" for k, v in {**TINY, "chunks": 2}.items()]

@@ -10,10 +10,11 @@ import sys
 from conftest import TINY
 from test_evolve import GOOD, SYNTAX, Scripted, _tiny_flags, start_until_recorded
 
-from limen.evolution.evolve import Evolution, Settings
+from limen.evolution.evolve import Evolution
+from limen.core.settings import Settings
 from limen.evolution.parallel import worker_envs
 from limen.safety.sandbox import Worker
-from limen.evolution.store import RunStore
+from limen.core.store import RunStore
 
 
 def test_each_worker_gets_its_own_device_and_a_share_of_it():

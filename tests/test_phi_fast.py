@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from limen.robot.phi import FrameAssembler, FrameLayout
-from limen.robot.stamps import stamp_label, stamp_of
+from limen.rosio.stamps import stamp_label, stamp_of
 
 SAMPLES = Path(__file__).resolve().parent.parent / "bags"
 FIELDS = {"qpos": ((3,), np.dtype("float64")), "step": ((), np.dtype("int32")),
@@ -68,9 +68,9 @@ def test_layout_packs_one_buffer_per_dtype():
 
 @pytest.mark.parametrize("name", ["gridworld-easy-c0000", "go1-push-c0000"])
 def test_compiled_phi_equals_the_jitted_phi_on_recorded_states(name):
-    from limen.robot.bags import read_bag
+    from limen.rosio.bags import read_bag
     from limen.robot.phi import FramePhi, load_interface
-    from limen.task import load_task
+    from limen.core.task import load_task
 
     if name.startswith("go1"):
         pytest.importorskip("mujoco", reason="MuJoCo extra not installed (pip install '.[mujoco]')")
@@ -93,7 +93,7 @@ def test_compiled_phi_equals_the_jitted_phi_on_recorded_states(name):
 def test_stamped_cdr_decodes_with_rosbags_and_our_reader():
     from rosbags.typesys import Stores, get_typestore
 
-    from limen.robot import cdr, cdr_decode
+    from limen.rosio import cdr, cdr_decode
 
     ts = get_typestore(Stores.ROS2_JAZZY)
     for value, dtype, wire, mt in [(np.arange(8).reshape(2, 2, 2), np.int32, "i", "Int32"),
@@ -116,7 +116,7 @@ def test_stamped_cdr_decodes_with_rosbags_and_our_reader():
 
 
 def test_raw_frame_round_trips_and_refuses_other_frames():
-    from limen.robot import raw_frame
+    from limen.rosio import raw_frame
 
     layout = FrameLayout(FIELDS)
     raw = {"qpos": np.array([1.5, -2.0, 3.0]), "step": np.int32(7),

@@ -9,8 +9,10 @@ from browser import open_page
 from conftest import TINY
 from test_evolve import SYNTAX, Scripted
 
-from limen.evolution.evolve import Evolution, Settings
-from limen.evolution.store import RunStore, load_run
+from limen.evolution.evolve import Evolution
+from limen.core.settings import Settings
+from limen.core.store import RunStore
+from limen.evolution.runs import load_run
 
 
 def test_report_of_a_tiny_run_opens_without_console_errors(tmp_path):
@@ -51,7 +53,7 @@ def test_report_flags_a_collapse_diffs_the_best_and_escapes_code(tmp_path):
     from test_hacking import COLLAPSE, STEADY
 
     from limen.report.page import build
-    from limen.evolution.store import RunStore
+    from limen.core.store import RunStore
 
     store = RunStore(tmp_path / "run")
     store.create({"task": "gridworld-easy", "mutator": "scripted", "seed": 0})

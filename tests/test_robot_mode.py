@@ -1,4 +1,4 @@
-"""Robot mode (``--observe robot``, limen/robot/mode.py): φ reads only the task's sensors,
+"""Robot mode (``--observe robot``, limen/core/mode.py): φ reads only the task's sensors,
 as its sensor model reads them, and is refused before training when it reads anything
 else; the offline mutator proposes deployable φs only; the sensor noise is reproducible
 and has its declared statistics; the critic reads the privileged state, the exported
@@ -23,9 +23,9 @@ pytest.importorskip("mujoco.mjx")
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
-from limen.authoring import sensors as S  # noqa: E402
+from limen.core import sensors as S  # noqa: E402
 from limen.mutators import MutationContext, make_mutator  # noqa: E402
-from limen.robot.mode import Sensed, add_sensor_errors, robot_task  # noqa: E402
+from limen.core.mode import Sensed, add_sensor_errors, robot_task  # noqa: E402
 from limen.safety.program import Interface, Rejected, run_checks, trace_interface  # noqa: E402
 from limen_tasks import go1_push, panda_track, reacher_reach  # noqa: E402
 from test_mujoco_genes import native_transitions  # noqa: E402
@@ -194,8 +194,8 @@ CLI_FLAGS = [f"--{k.replace('_', '-')}={v}" for k, v in CLI_BUDGET.items()]
 
 
 def test_the_critic_reads_the_privileged_state_and_the_exported_actor_does_not(tmp_path):
-    from limen.robot.policy import load_policy
-    from limen.task import Budget
+    from limen.training.policy import load_policy
+    from limen.core.task import Budget
     from limen.training.config import config_for
     from limen.training.evaluate import check, save_best_policy, with_privileged, _transitions
     from limen.training.trainer import compile_trainer, make_trainer
@@ -251,10 +251,10 @@ def test_evolve_in_robot_mode_records_the_mode_and_evolves_sensor_programs(tmp_p
 
 
 def test_a_native_rollout_in_robot_mode_reads_the_sensor_draws_of_mjx():
-    """limen.robot.rollout on the native twin: φ's sensor readings are the MJX robot task's
+    """limen.jobs.rollout on the native twin: φ's sensor readings are the MJX robot task's
     for the same seed (the same error draws on float64 physics), step by step."""
-    from limen.robot.policy import load_policy, save_policy
-    from limen.robot.rollout import interface_functions, rollout
+    from limen.training.policy import load_policy, save_policy
+    from limen.jobs.rollout import interface_functions, rollout
     from limen.training.mlp import init_policy
 
     import dataclasses
@@ -295,7 +295,7 @@ def test_a_transfer_compiles_its_programs_once_not_per_episode():
     import dataclasses
 
     from compiles import Compiles
-    from limen.robot.transfer import transfer
+    from limen.jobs.transfer import transfer
 
     task = robot_task(dataclasses.replace(reacher_reach.make(max_steps=8), dynamics=None))
     iface = Interface(task.default_observation, task.default_reward)
@@ -354,8 +354,8 @@ def test_eval_transfer_rolls_the_policy_out_natively_in_robot_mode(tmp_path):
 def test_check_task_checks_the_robot_default_and_every_sensor_feature():
     import dataclasses
 
-    from limen.authoring.check import check_robot
-    from limen.authoring.check_report import TaskReport
+    from limen.task_tools.check import check_robot
+    from limen.task_tools.check_report import TaskReport
 
     sim = reacher_reach.make()
     trans = native_transitions(sim, episodes=1, steps=40)
@@ -416,9 +416,9 @@ def test_robot_mode_draws_each_episodes_dynamics_and_latency():
 def test_the_sim_nodes_rollout_job_rolls_a_robot_mode_candidate_out_on_its_sensors(tmp_path):
     """What the evolve node asks of a sim at the end of a robot-mode run: the best policy's
     episode, φ on the sensor model's readings, kept for the robot-mode bag."""
-    from limen.robot.bags import Trajectory, read_bag, write_bag
-    from limen.robot.policy import save_policy
-    from limen.robot.sim_jobs import rollout_job
+    from limen.rosio.bags import Trajectory, read_bag, write_bag
+    from limen.training.policy import save_policy
+    from limen.jobs.sim import rollout_job
     from limen.training.mlp import init_policy
 
     save_policy(tmp_path / "p", init_policy(jax.random.key(2), 6, 2, (16,)), obs_dim=6,
@@ -462,7 +462,7 @@ def test_every_sim_feature_has_a_declared_robot_reading_and_the_ported_phi_passe
 
 
 def _sim_run(path, records, task="go1-push"):
-    from limen.evolution.store import RunStore
+    from limen.core.store import RunStore
 
     store = RunStore(path)
     store.create({"task": task, "observe": "sim"})
@@ -472,8 +472,9 @@ def _sim_run(path, records, task="go1-push"):
 
 
 def test_a_robot_run_seeded_from_a_sim_run_opens_with_its_best_carried_over(tmp_path, go1_case):
-    from limen.evolution.evolve import Evolution, Settings
-    from limen.evolution.store import RunStore
+    from limen.evolution.evolve import Evolution
+    from limen.core.settings import Settings
+    from limen.core.store import RunStore
 
     task, trans = go1_case
     sim_genome = {"obs": ["linvel", "gyro", "gravity", "joint_pos", "push_force", "tilt"],
@@ -522,8 +523,9 @@ def test_a_robot_run_seeded_from_a_sim_run_opens_with_its_best_carried_over(tmp_
 
 
 def test_seed_from_a_run_of_another_task_fails_before_anything_runs(tmp_path):
-    from limen.evolution.evolve import Evolution, Settings
-    from limen.evolution.store import RunStore
+    from limen.evolution.evolve import Evolution
+    from limen.core.settings import Settings
+    from limen.core.store import RunStore
 
     _sim_run(tmp_path / "sim", [], task="reacher-reach")
     settings = Settings(task="go1-push", observe="robot", seed_from=str(tmp_path / "sim"))

@@ -149,7 +149,7 @@ def bus_nodes(ros_env, tmp_path, request):
 def test_phi_fed_by_replay_publishes_the_recorded_vectors(run, bus_nodes):
     from std_msgs.msg import Float32MultiArray
 
-    from limen.robot.bags import read_bag
+    from limen.rosio.bags import read_bag
 
     bus, nodes = bus_nodes
     rollout, bag = _bag(run)
@@ -171,7 +171,7 @@ def test_phi_fed_by_replay_publishes_the_recorded_vectors(run, bus_nodes):
 def test_phi_counts_and_drops_malformed_input_and_keeps_running(run, bus_nodes):
     from std_msgs.msg import Float32MultiArray, Int32MultiArray, String
 
-    from limen.robot.bags import read_bag
+    from limen.rosio.bags import read_bag
 
     bus, nodes = bus_nodes
     rollout, bag = _bag(run)

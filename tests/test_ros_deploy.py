@@ -2,7 +2,7 @@
 the actions the `phi` node's policy publishes (φ and the NumPy policy from a sample
 bundle in bags/), in lockstep or at a control rate, field by field or one raw_frame
 message a step; the episode's outcome, actions and per-step observations equal the
-offline `limen.robot.rollout` of the same policy, interface and seed, and the episode's bag
+offline `limen.jobs.rollout` of the same policy, interface and seed, and the episode's bag
 re-scores with `limen score`."""
 
 import json
@@ -31,11 +31,11 @@ DOMAIN = 190 + os.getpid() % 20  # + up to 6 per test: Fast DDS takes ids up to 
                                                      ("go1-push-c0000", 3, 10.0, True)])
 def test_sim_phi_and_policy_close_the_loop_as_the_offline_rollout(ros_env, tmp_path, bundle, seed,
                                                                  rate, packed):
-    from limen.robot.bags import read_bag
-    from limen.robot.policy import load_policy
+    from limen.rosio.bags import read_bag
+    from limen.training.policy import load_policy
     from limen.safety.program import Interface
-    from limen.robot.rollout import rollout
-    from limen.task import load_task
+    from limen.jobs.rollout import rollout
+    from limen.core.task import load_task
 
     policy_dir = SAMPLES / bundle / "policy"
     task = load_task(read_bag(SAMPLES / bundle / "bag").meta["task"])

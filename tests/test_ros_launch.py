@@ -232,7 +232,7 @@ def test_each_parameter_file_holds_only_what_its_node_declares_and_the_node_take
 
 def test_evolve_node_with_ppo_paper_records_the_paper_preset_in_run_json(started):
     from limen.training.config import preset_overrides
-    from limen.task import load_task
+    from limen.core.task import load_task
 
     settings = json.loads((started["dir"] / "run" / "run.json").read_text())
     ppo, budget = preset_overrides(load_task("gridworld-easy"), "paper")
@@ -261,7 +261,7 @@ def test_a_robots_parameter_file_starts_phi_on_that_robots_topics(ws, tmp_path, 
     declares every parameter the file sets, takes its values and stays up."""
     pytest.importorskip("mujoco")
     from limen.safety.program import Interface, exported
-    from limen.task import load_task
+    from limen.core.task import load_task
 
     t = load_task(task, "robot")
     iface = tmp_path / "robot_default.py"

@@ -2,7 +2,7 @@
 drivers publish (the task's sensors as its sensor model reads them, as sensor_msgs/
 JointState, Imu, nav_msgs/Odometry, geometry_msgs/PointStamped, Vector3Stamped) and the
 `phi` node, subscribed to exactly those, runs φ and the policy and sends the action back.
-For go1-push and panda-track the episode equals the offline `limen.robot.rollout` of the
+For go1-push and panda-track the episode equals the offline `limen.jobs.rollout` of the
 same policy, interface and seed (the same sensor draws); the bag holds the robot's
 standard messages and the privileged state apart, the official MCAP reader decodes it, and
 `limen score` re-scores it. A φ evolved in sim mode is refused by `phi` on those topics."""
@@ -32,7 +32,7 @@ def _bundle(task, path):
     """A random policy (actions far from 0) on the task's robot default φ, exported."""
     import jax
 
-    from limen.robot.policy import save_policy
+    from limen.training.policy import save_policy
     from limen.safety.program import Interface, exported
     from limen.training.mlp import init_policy
 
@@ -50,7 +50,7 @@ def _obs_dim(task):
     import jax
     import jax.numpy as jnp
 
-    from limen.robot.mode import Sensed
+    from limen.core.mode import Sensed
     from limen.robot.phi import _observation_fn
 
     zeros = Sensed({n: jnp.zeros(s.shape, jnp.float32) for n, s in task.sensors.items()})
@@ -60,11 +60,11 @@ def _obs_dim(task):
 @pytest.mark.parametrize("name,seed", [("go1-push", 2), ("panda-track", 5)])
 def test_sim_and_phi_on_standard_messages_close_the_loop_as_the_offline_rollout(
         ros_env, tmp_path, name, seed):
-    from limen.robot.bags import read_bag
-    from limen.robot.policy import load_policy
-    from limen.robot.robot_bags import robot_topic
-    from limen.robot.rollout import rollout
-    from limen.task import load_task
+    from limen.rosio.bags import read_bag
+    from limen.training.policy import load_policy
+    from limen.rosio.robot_bags import robot_topic
+    from limen.jobs.rollout import rollout
+    from limen.core.task import load_task
 
     task = load_task(name, "robot")
     iface, iface_path = _bundle(task, tmp_path / "policy")
@@ -111,7 +111,7 @@ def test_sim_and_phi_on_standard_messages_close_the_loop_as_the_offline_rollout(
 
 def test_phi_refuses_a_sim_mode_interface_on_the_robots_topics(ros_env, tmp_path):
     from limen.safety.program import Interface, exported
-    from limen.task import load_task
+    from limen.core.task import load_task
 
     task = load_task("go1-push")
     path = tmp_path / "sim_default.py"

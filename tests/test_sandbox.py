@@ -51,9 +51,10 @@ def test_worker_serves_again_after_every_failure(worker):
 
 
 def test_a_tasks_xla_flags_reach_its_worker_and_the_users_come_last(monkeypatch, tmp_path):
-    from limen.evolution.evolve import Evolution, Settings
-    from limen.evolution.store import RunStore
-    from limen.task import load_task, worker_env
+    from limen.evolution.evolve import Evolution
+    from limen.core.settings import Settings
+    from limen.core.store import RunStore
+    from limen.core.task import load_task, worker_env
 
     task = load_task("gridworld-easy")
     assert "--xla_gpu_autotune_level=0" in task.xla_flags

@@ -10,7 +10,7 @@ pytest.importorskip("rosbags", reason="rosbags not installed (pip install '.[ros
 
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
-from limen.robot.sensor_msgs import SensorMessages, full_type  # noqa: E402
+from limen.rosio.sensor_msgs import SensorMessages, full_type  # noqa: E402
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 T = TS.types

@@ -10,7 +10,7 @@ import pytest
 
 from limen.mutators import MutationContext, make_mutator, xland_genes
 from limen.safety.program import Interface, load_function
-from limen.task import load_task
+from limen.core.task import load_task
 from limen.training.evaluate import check
 
 

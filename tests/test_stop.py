@@ -9,10 +9,11 @@ import time
 
 import pytest
 
-from limen import stop
-from limen.evolution.evolve import Evolution, Settings
+from limen.core import stop
+from limen.evolution.evolve import Evolution
+from limen.core.settings import Settings
 from limen.safety.sandbox import Limits, Worker
-from limen.evolution.store import RunStore
+from limen.core.store import RunStore
 
 
 @pytest.fixture

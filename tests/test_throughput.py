@@ -14,7 +14,7 @@ from limen.training.evaluate import _transitions, check, sample_transitions
 from limen.training.config import config_for
 from limen.training.trainer import compile_trainer, make_trainer
 from limen.safety.program import Interface, Rejected, check_interface
-from limen.task import load_task, worker_env
+from limen.core.task import load_task, worker_env
 
 
 def _programs():

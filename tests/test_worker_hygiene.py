@@ -136,14 +136,14 @@ def test_a_process_that_left_the_jobs_session_dies_with_the_worker():
 def test_the_real_gridworld_job_trains_and_fills_the_compile_cache_inside_the_namespace(
         easy, tmp_path):
     from conftest import TINY
-    from limen.task import worker_env
+    from limen.core.task import worker_env
 
     cache = tmp_path / "xla"
     kwargs = dict(task=easy.name, observation=easy.default_observation,
                   reward=easy.default_reward, budget={**TINY, "seeds": 1}, ppo={}, seed=0)
     with Worker(Limits(600, 4000), env=worker_env(easy, {"JAX_COMPILATION_CACHE_DIR": str(cache)})
                 ) as w:
-        out = w.run("limen.evolution.evolve:evaluate_job", kwargs)
+        out = w.run("limen.jobs.evaluate:evaluate_job", kwargs)
         net = w.isolation["network"]
     assert out.ok and out.value["ok"], out.error or out.value.get("error")
     assert 0.0 <= out.value["fitness"] <= 1.0

@@ -1,8 +1,10 @@
-"""Tools for people who write task files: the public task-authoring API, and its checks.
+"""The task-authoring API a task file imports: the builders, one floor above the plain
+types (``limen.core``). The checks of a task file are in ``limen.task_tools``.
 
     mujoco.py              ``mujoco_task``: a MuJoCo task from a model, its control step and
                            a few ``Hooks`` (plus ``lazy_task``, ``brax_training``)
-    sensors.py             ``Sensor``: a robot's sensors and their error model (robot mode)
+    (``Sensor``, a robot's sensors and their error model, is ``limen.core.sensors``;
+    ``mujoco`` hands it on as ``mj.Sensor``)
     mujoco_hooks.py        ``Hooks``: a task's own part of a step, written once for both
                            simulators (``xp`` = numpy or jax.numpy)
     mujoco_mjx.py          the MJX reset and step built from the hooks
@@ -13,5 +15,4 @@
     gridworld.py           ``xland_task``: an XLand-MiniGrid task from a goal, rules, tiles
     gridworld_programs.py  the gridworld state doc and default φ/R texts
     gridworld_raw.py       the gridworld raw record, state_from_raw and success_from_raw
-    check.py               ``check_task``: a task file checked before any run (``limen check-task``)
 """

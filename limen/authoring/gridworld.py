@@ -17,7 +17,7 @@ from xminigrid.core.constants import TILES_REGISTRY, Colors, Tiles
 from xminigrid.core.rules import EmptyRule
 from xminigrid.types import RuleSet
 
-from limen.task import Budget, EnvStep, Task
+from limen.core.task import Budget, EnvStep, Task
 
 from .gridworld_programs import DEFAULT_OBSERVATION, STATE_DOC, goal_reward
 from .gridworld_raw import add_raw_hooks

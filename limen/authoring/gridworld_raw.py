@@ -12,11 +12,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from limen.task import Task
+from limen.core.task import Task
 
 
 def raw_fields(height: int, width: int) -> dict:
-    """The raw state a robot-side φ receives, field -> (shape, dtype) (see ``limen.robot.bags``)."""
+    """The raw state a robot-side φ receives, field -> (shape, dtype) (see ``limen.rosio.bags``)."""
     return {"grid": ((height, width, 2), "uint8"), "position": ((2,), "int32"),
             "direction": ((), "int32"), "pocket": ((2,), "uint8"), "step_num": ((), "int32")}
 

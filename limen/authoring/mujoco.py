@@ -27,7 +27,7 @@ from __future__ import annotations
 import functools
 from typing import Callable
 
-from limen.task import Task
+from limen.core.task import Task
 
 from .mujoco_assets import (load_model, menagerie_dir, playground_dir, playground_model,
                             require_mujoco)
@@ -36,7 +36,7 @@ from .mujoco_mjx import reset_and_step, with_data_fields
 from .mujoco_native import NativeTwin
 from .mujoco_score import RawScore
 from .mujoco_state import Data, State, flatten_raw, sensor_slices, state_from_raw, yaw
-from .sensors import Sensor
+from limen.core.sensors import Sensor  # noqa: F401 (task files import it from here too)
 
 # What a task file reaches through ``from limen.authoring import mujoco as mj``.
 __all__ = ["DOC_END", "Data", "Hooks", "Sensor", "State", "brax_paper_preset", "brax_training",

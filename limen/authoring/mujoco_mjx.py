@@ -8,7 +8,7 @@ failure.
 
 from __future__ import annotations
 
-from limen.task import EnvStep
+from limen.core.task import EnvStep
 
 from .mujoco_assets import require_mujoco
 from .mujoco_hooks import Hooks, all_readings, diverged, next_info
@@ -66,7 +66,7 @@ def reset_and_step(hooks: Hooks, *, n_substeps: int, max_steps: int, raw_fields:
         count = state.info["step_count"] + 1
         edits, now = hooks.forces(count, prev, jnp)
         d = edit(d, edits).replace(ctrl=hooks.control(action, prev, jnp))
-        # robot mode's episode dynamics (limen/robot/mode.py): model fields drawn at reset
+        # robot mode's episode dynamics (limen/core/mode.py): model fields drawn at reset
         m = mjx_model.replace(**state.sim["dynamics"]) if "dynamics" in state.sim else mjx_model
         d = jax.lax.fori_loop(0, n_substeps, lambda _, x: mjx.step(m, x), d)
         edits, later = hooks.targets(count, prev, jnp)

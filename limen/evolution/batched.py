@@ -20,7 +20,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-from limen import stop
+from limen.core import stop
 from limen.evolution.parallel import worker_envs
 from limen.training.evaluate import passes_cascade
 
@@ -46,22 +46,11 @@ def is_genome(candidate) -> bool:
     return bool((candidate.record.get("meta") or {}).get("genome"))
 
 
-def refuse(settings) -> str | None:
-    """Why ``--batch`` cannot run with these settings, if so."""
-    if settings.fitness != "final":
-        return "--batch trains each genome once: it cannot be combined with --fitness robust"
-    if settings.save_policies:
-        return "--batch does not save policies yet: drop --save-policies or --batch"
-    if settings.devices and len(settings.devices) > 1:
-        return "--batch runs one batch on one device: give one --devices id"
-    return None
-
-
 def run_batched(evo, slots: int) -> dict | None:
     """Evaluate ``evo``'s candidates, genomes ``slots`` at a time in one batch; the best
     record."""
     s = evo.s
-    if why := refuse(s):
+    if why := s.batch_refusal():
         raise ValueError(why)
     # On a GPU the batch and the ordinary worker share the card, each within its share.
     envs = worker_envs(s.devices[:1], 2, per_device=2) if s.devices else [{}, {}]

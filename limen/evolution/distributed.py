@@ -28,7 +28,7 @@ holder's name. For that, run the domain with SROS 2 (DDS security) access contro
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Callable
 
 if TYPE_CHECKING:
@@ -239,13 +239,11 @@ class DistributedEvolution:
         """Job id -> the record it evaluates, for each job out."""
         return {job: candidate.record for job, candidate in self.out.items()}
 
-    def _payload(self, cid: str, job: dict, kind: str = "evaluate") -> dict:
-        """A sim's job: ``evaluate_job``'s arguments but the policy and checkpoint folders
-        (paths on this machine; a sim keeps a policy only for a rollout), the limits, the
-        run directory."""
+    def _payload(self, cid: str, job, kind: str = "evaluate") -> dict:
+        """A sim's job: the EvalJob without this machine's folders (``elsewhere``), the
+        limits, the run directory."""
         s = self.evo.s
-        args = {k: v for k, v in job.items() if k not in ("policy_dir", "checkpoint_dir")}
-        return {"kind": kind, "id": cid, **args, "seconds": s.seconds,
+        return {"kind": kind, "id": cid, **job.elsewhere().to_json(), "seconds": s.seconds,
                 "memory_mb": s.memory_mb, "run_dir": str(self.evo.store.root.resolve())}
 
     def _offer(self, candidate: Candidate) -> dict:
@@ -254,7 +252,7 @@ class DistributedEvolution:
                                      self._payload(candidate.record["id"], candidate.job))
 
     def _offer_rollout(self, best: dict) -> dict:
-        plain = {k: v for k, v in self.evo.job(best).items() if k != "longer"}
+        plain = replace(self.evo.job(best), longer=None)
         payload = {**self._payload(best["id"], plain, kind="rollout"), "fitness": best["fitness"]}
         return self.dispatcher.offer(f"rollout-{best['id']}", payload)
 

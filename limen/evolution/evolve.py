@@ -19,151 +19,20 @@ import os
 import random
 import time
 import traceback
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, replace
 
-from limen import stop
-from limen.evolution.archive import Archive
-from limen.evolution.record import best_elite, is_elite, total_cost
-from limen.training.hacking import annotate
+from limen.core import stop
+from limen.core.archive import Archive
+from limen.core.record import best_elite, is_elite, total_cost
+from limen.core.settings import ROBUST_FACTOR, Settings
+from limen.core.store import RunStore
+from limen.core.task import load_task, worker_env
+from limen.jobs.evaluate import EvalJob, run_job
 from limen.mutators import MutationContext, MutationError, make_mutator
-from limen.safety.program import (Interface, Rejected, check_static, combine, exported,
-                           reward_node_count)
+from limen.safety.program import Interface, Rejected, check_static, combine, exported, \
+    reward_node_count
 from limen.safety.sandbox import Limits, Worker
-from limen.evolution.store import RunStore
-from limen.robot.mode import check_mode
-from limen.task import load_task, worker_env
-
-
-EVOLVE_MODES = ("joint", "reward", "obs")
-FITNESSES = ("final", "robust")
-
-
-@dataclass
-class Settings:
-    task: str = "gridworld-easy"
-    mutator: str = "offline"
-    iterations: int = 10
-    seed: int = 0
-    budget: dict = field(default_factory=dict)  # overrides of the task's Budget fields
-    ppo: dict = field(default_factory=dict)  # overrides of PPOConfig fields
-    seconds: float = 900.0  # per candidate, wall clock
-    memory_mb: int = 8192  # per candidate, resident
-    top_k: int = 3
-    diverse_n: int = 2
-    failures_n: int = 2
-    evolve: str = "joint"  # joint | reward (φ fixed to the default) | obs (R fixed)
-    iid: bool = False  # every mutation starts from the default with no feedback
-    max_cost: float | None = None  # USD over the whole run, LLM mutators
-    max_mutator_failures: int = 3  # consecutive failed mutations before stopping
-    llm: dict = field(default_factory=dict)  # ClientSettings fields: model, base_url, ...
-    prompts: str | None = None  # directory overriding limen/prompts/*.md
-    prices: str | None = None  # price table overriding limen/mutators/prices.toml
-    replay: str | None = None  # run directory whose replies the replay mutator uses
-    workers: int = 1  # candidates evaluated at once (CPU workers)
-    devices: list = field(default_factory=list)  # GPU ids: workers pinned to each
-    workers_per_device: int | None = None  # workers sharing each GPU (None: the task's own)
-    save_policies: bool = False  # keep each trained candidate's best policy in policies/<id>/
-    fitness: str = "final"  # final (the paper's) | robust (min of final and 2x-budget success)
-    observe: str = "sim"  # sim (the paper's: φ reads the simulator) | robot (its sensors only)
-    batch: int = 0  # >0: offline genomes train this many at a time as data (limen/genomes/)
-    seed_from: str | None = None  # a run whose best candidates open this one (mutators/port.py)
-    seed_n: int = 3  # how many of them: iterations 1..seed_n
-
-    def __post_init__(self):
-        """The checks that need no task: a bad setting fails where it is made (the CLI,
-        the ROS node, a resumed run.json), before anything runs."""
-        if self.evolve not in EVOLVE_MODES:
-            raise ValueError(f"unknown evolve mode {self.evolve!r}: joint, reward or obs")
-        if self.fitness not in FITNESSES:
-            raise ValueError(f"unknown fitness {self.fitness!r}: final or robust")
-        check_mode(self.observe)
-        if not isinstance(self.batch, int) or self.batch < 0:
-            raise ValueError(f"batch must be a whole number of genomes, not {self.batch!r}")
-        if not isinstance(self.seed_n, int) or self.seed_n < 1:
-            raise ValueError(f"seed_n must be 1 or more candidates, not {self.seed_n!r}")
-        if self.batch:
-            from limen.evolution.batched import refuse
-            if why := refuse(self):
-                raise ValueError(why)
-
-    @classmethod
-    def of_run(cls, store: RunStore, **changes) -> "Settings":
-        """The settings a run was started with (its run.json, less the time it was made),
-        with ``changes`` on top."""
-        saved = {k: v for k, v in store.settings().items() if k != "created"}
-        return cls(**{**saved, **changes})
-
-    def budget_on(self, task):
-        """The task's Budget with this run's overrides."""
-        return task.budget._replace(**self.budget)
-
-    def validate(self, task) -> None:
-        """The check that needs the task: its budget's cascade gate must be readable."""
-        if why := self.budget_on(task).gate_error(task):
-            raise ValueError(why)
-
-
-ROBUST_FACTOR = 2  # --fitness robust trains an archive entrant this many times as long
-
-
-def evaluate_job(task: str, observation: str, reward: str, budget: dict, ppo: dict, seed: int,
-                 progress=None, policy_dir: str | None = None, longer: dict | None = None,
-                 observe: str = "sim", checkpoint_dir: str | None = None) -> dict:
-    """What the sandboxed worker runs for one candidate. ``longer`` (--fitness robust):
-    ``factor``, the archive as plain data and ``seconds`` (``Evolution.job``); ``observe``
-    the run's observe mode (limen/robot/mode.py); ``checkpoint_dir`` where its training
-    is saved chunk by chunk, and taken up from after a stop (pending/<id>.train/)."""
-    from limen.training import cpu_linalg
-    from limen.training.evaluate import evaluate_interface
-    from limen.training.config import config_for
-
-    cpu_linalg.install()  # the worker's JAX work starts here (limen/training/cpu_linalg.py)
-    t = load_task(task, observe)
-    cfg = config_for(t, **ppo)
-    b = t.budget._replace(**budget)
-    return evaluate_interface(t, Interface(observation, reward), b, cfg, seed=seed,
-                              progress=progress, policy_dir=policy_dir,
-                              go_on=longer and _go_on(b, cfg, **longer),
-                              checkpoint_dir=checkpoint_dir)
-
-
-def _go_on(budget, cfg, factor: float, obs_edges: list, reward_edges: list, cells: list,
-           seconds: float):
-    """``evaluate_interface``'s ``go_on`` for a candidate that would enter the archive,
-    where the learning rate is constant: the 2x training goes on from the 1x one, in the
-    same job, with no second compile and no second 1x. None where it anneals."""
-    from limen.training.plan import plan, prefix_checkpoint
-
-    c = prefix_checkpoint(budget, budget.longer(factor), cfg)
-    if c is None:
-        return None
-    archive = Archive(obs_edges, reward_edges)
-    archive.cells = {(i, j): {"fitness": f} for i, j, f in cells}
-    return plan(budget.longer(factor), cfg.rollouts_per_update)[0] - c, archive.improves, seconds
-
-
-def run_job(worker: Worker, kwargs: dict, limits: Limits | None = None,
-            on_progress=None) -> dict:
-    """``evaluate_job`` in the sandboxed ``worker``: its result, or a sandbox failure
-    record. A job stopped while it went on to 2x keeps the 1x it told before
-    (``progress(stage="trained")``), with a failed ``continued``."""
-    trained = {}
-
-    def heard(**m):
-        if m.get("stage") == "trained":
-            trained.update(m["result"])
-        elif on_progress is not None:
-            on_progress(**m)
-
-    out = worker.run("limen.evolution.evolve:evaluate_job", kwargs, on_progress=heard, limits=limits)
-    if not out.ok and trained:
-        return {**trained, "continued": {"ok": False, "error": out.error}}
-    result = out.value if out.ok else {
-        "ok": False, "stage": "sandbox", "error": out.error, "trace": out.trace,
-        "failure": out.kind, "timings": {"total_s": out.seconds}}
-    if out.warmup_s is not None and isinstance(result.get("timings"), dict):
-        result["timings"]["warmup_s"] = out.warmup_s  # a fresh worker's, not the candidate's
-    return result
+from limen.training.hacking import annotate
 
 
 def _now() -> str:
@@ -200,7 +69,7 @@ class Candidate:
     """
 
     record: dict  # its candidates.jsonl line so far: id, iteration, parent, φ and R, note
-    job: dict | None  # what to run next; None: finished, ``record`` is stored
+    job: EvalJob | None  # what to run next; None: finished, ``record`` is stored
     started: float  # time.time() when it was asked for: the record's "seconds" count here
     first: dict | None = None  # --fitness robust: the 1x result, while ``job`` is the 2x
 
@@ -338,20 +207,19 @@ class Evolution:
         kept = self._kept_1x.pop(record["id"], None)
         return candidate if kept is None else self.tell(candidate, kept)
 
-    def job(self, record: dict) -> dict:
-        """The keyword arguments of :func:`evaluate_job` for ``record`` at the run's
-        budget: the job ``ask`` gives. For --fitness robust, ``longer`` holds the archive
-        as it stands, by which the worker decides alone whether to go on to 2x."""
+    def job(self, record: dict) -> EvalJob:
+        """The job that evaluates ``record`` at the run's budget: the one ``ask`` gives.
+        For --fitness robust, ``longer`` holds the archive as it stands, by which the
+        worker decides alone whether to go on to 2x."""
         policies = self.store.root / "policies" / record["id"]
-        return {**self._job_at(record, self.s.budget),
-                "policy_dir": str(policies) if self.s.save_policies else None,
-                "checkpoint_dir": str(self.store.checkpoint_dir(record["id"])),
-                "longer": self._longer() if self.s.fitness == "robust" else None}
+        return replace(self._job_at(record, self.s.budget),
+                       policy_dir=str(policies) if self.s.save_policies else None,
+                       checkpoint_dir=str(self.store.checkpoint_dir(record["id"])),
+                       longer=self._longer() if self.s.fitness == "robust" else None)
 
-    def _job_at(self, record: dict, budget: dict) -> dict:
-        return {"task": self.s.task, "observation": record["observation"],
-                "reward": record["reward"], "budget": budget, "ppo": self.s.ppo,
-                "seed": self.s.seed, **self.mode_args()}
+    def _job_at(self, record: dict, budget: dict) -> EvalJob:
+        return EvalJob(self.s.task, record["observation"], record["reward"], budget,
+                       self.s.ppo, self.s.seed, self.s.observe)
 
     def mode_args(self) -> dict:
         """The observe mode as a job argument: none in sim mode, as jobs were before it."""

@@ -36,10 +36,10 @@ class Batch:
         self.library: Library = load_library(task, transitions)
         self.samples = sample_outputs(self.library, transitions)
         self.slots, self.seeds = slots, budget.seeds
-        observe, privileged_dim = self.library.observe, 0
+        phi, privileged_dim = self.library.phi, 0
         if (privileged := privileged_program(task, transitions)) is not None:
-            observe, privileged_dim = _with_privileged(self.library, privileged)
-        self.trainer = make_trainer(task, observe, self.library.reward, self.library.width,
+            phi, privileged_dim = _with_privileged(self.library, privileged)
+        self.trainer = make_trainer(task, phi, self.library.reward, self.library.width,
                                     budget, cfg, privileged_dim, genes=True)
         keys = jax.random.split(jax.random.key(seed), budget.seeds)  # every genome's seeds
         self.keys = jnp.concatenate([keys] * slots)
@@ -108,10 +108,10 @@ def _replace(runner, fresh, rows, active):
 
 def _with_privileged(library: Library, privileged):
     """Robot mode: the genome's φ on the sensors, then the sim default φ for the critic."""
-    def observe(state, genes):
-        return jnp.concatenate([library.observe(state, genes),
+    def phi(state, genes):
+        return jnp.concatenate([library.phi(state, genes),
                                 privileged.get_observation(state)])
-    return observe, privileged.obs_dim
+    return phi, privileged.obs_dim
 
 
 def batch_job(task: str, budget: dict, ppo: dict, seed: int, slots: list, token: str,
@@ -120,7 +120,7 @@ def batch_job(task: str, budget: dict, ppo: dict, seed: int, slots: list, token:
     and evaluate one chunk. Returns ``fresh`` (this worker built the batch now),
     ``started`` (slot -> ``obs_dim`` or its rejection), ``metrics`` (per slot), the
     trainer's plan and timings."""
-    from limen.task import load_task
+    from limen.core.task import load_task
     from limen.training import cpu_linalg
     from limen.training.config import config_for
 

@@ -98,7 +98,7 @@ class Library:
         return Genes(obs_index, np.int32(len(rows)), term_index, weights, features_on, terms_on,
                      np.bool_(active))
 
-    def observe(self, state, genes: Genes):
+    def phi(self, state, genes: Genes):
         """The genome's φ at the front of a vector of ``width`` values, zeros after.
         Each feature is computed only where the genome uses it, when its genes are one
         genome's (seeds mapped, as on the CPU); batched genes compute all and pick."""

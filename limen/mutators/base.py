@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 from typing import NamedTuple, Protocol
 
 from limen.safety.program import Interface
-from limen.task import Task
+from limen.core.task import Task
 
 
 @dataclass

@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import copy
 
-from limen.evolution.record import is_elite
-from limen.evolution.store import RunStore
+from limen.core.record import is_elite
+from limen.core.store import RunStore
 from limen.mutators.base import MutationError, Proposal
 from limen.safety.program import Interface
 

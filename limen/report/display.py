@@ -8,8 +8,8 @@ from rich.console import Console
 from rich.live import Live
 from rich.table import Table
 
-from limen.evolution.archive import OBS_DIM_EDGES, REWARD_NODE_EDGES, Archive
-from limen.evolution.record import cost
+from limen.core.archive import OBS_DIM_EDGES, REWARD_NODE_EDGES, Archive
+from limen.core.record import cost
 from limen.training.hacking import _mean, describe
 
 

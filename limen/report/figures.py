@@ -12,7 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
-from limen.evolution.record import cost  # noqa: E402
+from limen.core.record import cost  # noqa: E402
 from limen.report.display import _edges_labels  # noqa: E402
 from limen.training.hacking import _mean  # noqa: E402
 

@@ -13,11 +13,11 @@ import html
 import json
 from pathlib import Path
 
-from limen.evolution.record import total_cost, trained_default
+from limen.core.record import total_cost, trained_default
 from limen.report import figures
 from limen.training.hacking import describe
-from limen.evolution.store import load_run
-from limen.robot.transfer import describe as describe_transfer
+from limen.evolution.runs import load_run
+from limen.jobs.transfer import describe as describe_transfer
 
 CHECK_FIGURES = """<script>
 window.addEventListener("load", () => {
@@ -210,7 +210,7 @@ def build(paths: list[str | Path]) -> str:
 
 
 def write_report(paths: list[str | Path], out: str | Path) -> Path:
-    from limen.evolution.store import atomic_write
+    from limen.core.store import atomic_write
 
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)

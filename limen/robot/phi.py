@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from limen.robot.bags import task_raw_fields
+from limen.rosio.bags import task_raw_fields
 
 
 def _hook(task, name: str):
@@ -22,16 +22,16 @@ def _hook(task, name: str):
 
 
 def load_interface(path, task):
-    """(observe(raw_step) -> float32 vector, reward(raw, action, raw_next) -> float) of a
+    """(phi_fn(raw_step) -> float32 vector, reward(raw, action, raw_next) -> float) of a
     .py exported by a run, checked and traced the way candidates are: φ and R are the
     graphs of its tracing process (limen/safety/graphs.py), no Python of the file runs here."""
     import jax
 
     text = Path(path).read_text()
-    observe = _observation_fn(text, task)
+    phi_fn = _observation_fn(text, task)
     reward = _traced(text, task, reward_required=True).compute_reward
     to_state = _hook(task, "state_from_raw")
-    obs_j = jax.jit(lambda raw: observe(to_state(raw)))
+    obs_j = jax.jit(lambda raw: phi_fn(to_state(raw)))
     rew_j = jax.jit(lambda raw, a, nxt: reward(to_state(raw), a, to_state(nxt)))
     return (lambda raw: np.asarray(obs_j(raw), np.float32).reshape(-1),
             lambda raw, a, nxt: float(rew_j(raw, a, nxt)), obs_j, rew_j)
@@ -73,15 +73,15 @@ def _observation_fn(text: str, task):
     """φ as a float32 vector of a state, or in robot mode of a :class:`Sensed`."""
     import jax.numpy as jnp
 
-    from limen.robot.mode import Sensed
+    from limen.core.mode import Sensed
 
     checked = _traced(text, task)
 
-    def observe(x):
+    def phi_fn(x):
         fn = checked.reads if isinstance(x, Sensed) else checked.get_observation
         return jnp.asarray(fn(x), jnp.float32).reshape(-1)
 
-    return observe
+    return phi_fn
 
 
 class FrameLayout:
@@ -128,11 +128,11 @@ class FramePhi:
 
         text = Path(path).read_text()
         self.layout = layout or FrameLayout(task_raw_fields(task))
-        observe, to_state = _observation_fn(text, task), _hook(task, "state_from_raw")
+        phi_fn, to_state = _observation_fn(text, task), _hook(task, "state_from_raw")
         unpack = self.layout.unpack
         specs = [jax.ShapeDtypeStruct((n,), d) for n, d in zip(self.layout.sizes,
                                                                 self.layout.dtypes)]
-        self.compiled = jax.jit(lambda *b: observe(to_state(unpack(b)))).lower(*specs).compile()
+        self.compiled = jax.jit(lambda *b: phi_fn(to_state(unpack(b)))).lower(*specs).compile()
         self.obs_dim = int(self.compiled.out_info.shape[0])
 
     def __call__(self, buffers) -> np.ndarray:
@@ -242,7 +242,7 @@ class FrameAssembler:
         return Frame(self.layout, p.buffers, stamp), why
 
     def add_frame(self, buffers, stamp: int):
-        """A whole frame that came as one message (``limen.robot.raw_frame``), held to the same
+        """A whole frame that came as one message (``limen.rosio.raw_frame``), held to the same
         order as assembled ones. Returns (Frame or None, why it was dropped or None)."""
         if self.late(stamp):
             return None, f"raw_frame: late (stamp {stamp}, last frame {self.last_stamp})"
@@ -287,8 +287,8 @@ def score(bag, interface_path, task_name: str | None = None) -> dict:
     """Recompute φ, R and success from a bag's recorded raw state."""
     import jax
 
-    from limen.robot.bags import read_bag
-    from limen.task import load_task
+    from limen.rosio.bags import read_bag
+    from limen.core.task import load_task
 
     traj = read_bag(bag)
     robot = traj.sensed is not None  # φ read the robot's messages, R the privileged state
@@ -301,9 +301,9 @@ def score(bag, interface_path, task_name: str | None = None) -> dict:
     # T+1 raw rows: every reward can be recomputed; T rows (older bags): all but the last.
     n = T if len(next(iter(raw.values()))) > T else max(T - 1, 0)
     if robot:
-        from limen.robot.mode import Sensed
-        observe = _observation_fn(Path(interface_path).read_text(), task)
-        phi = jax.jit(lambda s: observe(Sensed(s)))
+        from limen.core.mode import Sensed
+        phi_fn = _observation_fn(Path(interface_path).read_text(), task)
+        phi = jax.jit(lambda s: phi_fn(Sensed(s)))
         obs = np.asarray(jax.vmap(phi)({k: v[:T] for k, v in traj.sensed.items()}), np.float32)
     else:
         obs = np.asarray(jax.vmap(obs_j)({k: v[:T] for k, v in raw.items()}), np.float32)
@@ -330,7 +330,7 @@ def refuse_unsensed(text: str, task) -> None:
     """Raise ValueError where a φ reads anything but the task's sensors: an interface
     evolved in sim mode that reads simulator state cannot run on the robot's messages.
     The φ is traced in robot mode, behind the wall, as a robot-mode candidate is."""
-    from limen.robot.mode import observe_task
+    from limen.core.mode import observe_task
     from limen.safety.program import Rejected
 
     try:
@@ -353,20 +353,20 @@ class SensedPhi:
         import jax
         import jax.numpy as jnp
 
-        from limen.robot.mode import Sensed
+        from limen.core.mode import Sensed
 
-        from limen.robot.mode import observe_task
+        from limen.core.mode import observe_task
 
         text = Path(path).read_text()
         refuse_unsensed(text, task)
-        observe, unpack = _observation_fn(text, observe_task(task, "robot")), layout.unpack
+        phi_fn, unpack = _observation_fn(text, observe_task(task, "robot")), layout.unpack
         names, self.layout = tuple(node_supplied), layout
         self.n_action = task.action_dim or 1
 
         def phi(last_action, *buffers):
             values = {n: v.astype(jnp.float32) for n, v in unpack(buffers).items()}
             values.update({n: last_action for n in names})
-            return observe(Sensed({n: values[n] for n in task.sensors}))
+            return phi_fn(Sensed({n: values[n] for n in task.sensors}))
 
         specs = [jax.ShapeDtypeStruct((n,), d) for n, d in zip(layout.sizes, layout.dtypes)]
         act = jax.ShapeDtypeStruct((self.n_action,), jnp.float32)

@@ -307,7 +307,7 @@ def trace_cache_dir() -> Path:
     xla = os.environ.get("JAX_COMPILATION_CACHE_DIR")
     if xla:
         return Path(xla.rstrip("/") + "-traces")
-    from limen.task import compile_cache_dir
+    from limen.core.task import compile_cache_dir
     return compile_cache_dir().parent / "traces"
 
 
@@ -488,12 +488,12 @@ def traced_interface(task, interface: Interface, transitions, gate: bool | None 
         return phi_f(*[sensed.sensors[n] for n in names])
 
     if names:
-        def observe(state):
+        def get_observation(state):
             return reads(task.sense(state))
     else:
-        def observe(state):
+        def get_observation(state):
             return phi_f(*inputs.flat(state))
-    checked = Checked(observe, reward, int(phi.out_avals[0].shape[1]),
+    checked = Checked(get_observation, reward, int(phi.out_avals[0].shape[1]),
                       reward_node_count(interface.reward), list(header["notes"]),
                       task.sense, reads if names else None)
     if names and task.privileged_observation and "privileged" in graphs:

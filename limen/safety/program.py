@@ -257,7 +257,7 @@ def trace_interface(interface: Interface, constants: dict, transitions, sense=No
     ``transitions()`` returns ``(states, actions, next_states)`` batched along axis 0,
     consecutive steps of real rollouts, so φ and R are checked on what training feeds
     them. It is called after the programs have loaded. ``sense`` (robot mode,
-    limen/robot/mode.py): φ reads ``sense(state)``, the robot's ``sensors`` only; a φ
+    limen/core/mode.py): φ reads ``sense(state)``, the robot's ``sensors`` only; a φ
     that reads anything else is rejected at stage ``sensors``, naming the field.
     """
     import jax
@@ -275,7 +275,7 @@ def trace_interface(interface: Interface, constants: dict, transitions, sense=No
     try:
         obs = jax.eval_shape((lambda s: obs_fn(sense(s))) if sense else _robot_side(obs_fn), one)
     except Exception as e:
-        from limen.robot.mode import NotSensed, not_sensed_message, simulator_reads
+        from limen.core.mode import NotSensed, not_sensed_message, simulator_reads
         if sense is not None and isinstance(e, (KeyError, NotSensed)):
             reads = simulator_reads(obs_fn, one) if isinstance(e, NotSensed) else ()
             raise Rejected("sensors", not_sensed_message(
@@ -292,13 +292,13 @@ def trace_interface(interface: Interface, constants: dict, transitions, sense=No
     def reads(seen):
         return obs_fn(seen).astype(jnp.float32)
 
-    def observe(state):
+    def get_observation(state):
         return reads(view(state))
 
     def reward(state, action, next_state):
         return jnp.reshape(rew_fn(state, action, next_state), ()).astype(jnp.float32)
 
-    return Checked(observe, reward, int(obs.shape[0]), reward_node_count(interface.reward), notes,
+    return Checked(get_observation, reward, int(obs.shape[0]), reward_node_count(interface.reward), notes,
                    sense, reads if sense else None)
 
 
@@ -367,8 +367,8 @@ def run_checks(checked: Checked, states, actions, next_states) -> list[str]:
     """
     import jax
 
-    observe, seen = observed_on(checked, states)
-    both = jax.jit(lambda o, s, a, n: (jax.vmap(observe)(o),
+    get_observation, seen = observed_on(checked, states)
+    both = jax.jit(lambda o, s, a, n: (jax.vmap(get_observation)(o),
                                        jax.vmap(checked.compute_reward)(s, a, n)))
     try:
         batch_obs, batch_rew = both(seen, states, actions, next_states)
@@ -407,8 +407,8 @@ def run_checks_together(checkeds: list, states, actions, next_states) -> list:
     where = [next(i for i, x in enumerate(inputs) if x is seen) for _, seen in jobs]
 
     def every(ins, s, a, n):
-        return [(jax.vmap(observe)(ins[w]), jax.vmap(c.compute_reward)(s, a, n))
-                for (observe, _), w, c in zip(jobs, where, checkeds)]
+        return [(jax.vmap(get_observation)(ins[w]), jax.vmap(c.compute_reward)(s, a, n))
+                for (get_observation, _), w, c in zip(jobs, where, checkeds)]
     try:
         values = jax.jit(every)(inputs, states, actions, next_states)
     except Exception:

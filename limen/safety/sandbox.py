@@ -40,7 +40,7 @@ from limen.safety import isolation
 
 
 
-from limen import stop
+from limen.core import stop
 class Limits(NamedTuple):
     seconds: float = 900.0
     memory_mb: int = 8192

@@ -140,7 +140,7 @@ def _binds() -> list[str]:
               and os.path.basename(p.rstrip("/")) in ("site-packages", "dist-packages", "site")]
     paths.append(os.path.dirname(os.path.dirname(os.path.abspath(limen.__file__))) + "/limen")
     try:  # a state class a task file defines unpickles from there
-        from limen.task import task_package
+        from limen.core.task import task_package
         paths += [os.path.abspath(p) for p in task_package().__path__]
     except ImportError:
         pass

@@ -12,7 +12,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from limen.task import Budget, Task
+from limen.core.task import Budget, Task
 from limen.training.plan import Plan
 
 

@@ -53,7 +53,7 @@ def host_array(x):
 
 def save(directory, tag: str, runner, chunk: int, curves: list, run_s: float) -> None:
     """Keep ``runner``'s learner after ``chunk`` chunks (replacing the one before)."""
-    from limen.evolution.store import atomic_write
+    from limen.core.store import atomic_write
 
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)

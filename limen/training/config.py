@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields
 
-from limen.task import Task
+from limen.core.task import Task
 
 NETWORKS, SUCCESS_RULES = ("mlp", "gru"), ("task", "before_limit", "step_fraction")
 
@@ -86,6 +86,16 @@ def preset_overrides(task: Task, name: str) -> tuple[dict, dict]:
     p = presets[name]
     ppo = {k: list(v) if isinstance(v, tuple) else v for k, v in p.get("ppo", {}).items()}
     return {"preset": name, **ppo}, dict(p.get("budget", {}))
+
+
+def trainer_preset(task_name: str, name: str | None) -> tuple[dict, dict]:
+    """``--ppo NAME`` (the ROS node's ``ppo`` parameter) as (PPO, budget) overrides: none
+    for no name or ``ours`` (LIMEN's trainer), else the task's preset of that name
+    (ValueError if it has none)."""
+    if not name or name == "ours":
+        return {}, {}
+    from limen.core.task import load_task
+    return preset_overrides(load_task(task_name), name)
 
 
 def check_config(task: Task, cfg: PPOConfig) -> None:

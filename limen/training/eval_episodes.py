@@ -34,7 +34,7 @@ def evaluate_episodes(envs: Envs, cfg, n: int, key, act, memory=(),
     task, gain = envs.task, success_gain(envs, cfg)
     k_reset, key = jax.random.split(key)
     state = envs.reset(k_reset, n)
-    obs, _ = envs.observe(state)
+    obs, _ = envs.observations(state)
     zeros = jnp.zeros((n,), jnp.float32)
     init = (state, obs, key, memory, jnp.zeros((n, task.metric_size)), zeros, zeros, zeros,
             zeros, zeros)
@@ -52,7 +52,7 @@ def evaluate_episodes(envs: Envs, cfg, n: int, key, act, memory=(),
         won = won + gain(metric, length, out.metric, ended, live)
         ep_len = ep_len + ended * length
         err = err + ended * envs.error(metric, length)
-        obs, _ = envs.observe(out.state)
+        obs, _ = envs.observations(out.state)
         return (out.state, obs, key, memory, metric, length, jnp.maximum(over, ended), won,
                 ep_len, err), None
     carry, _ = jax.lax.scan(body, init, None, task.max_steps)

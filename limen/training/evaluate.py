@@ -22,7 +22,7 @@ from limen.training.plan import prefix_checkpoint
 from limen.training.trainer import compile_trainer, make_trainer
 from limen.safety.graphs import Contained, prestart_tracer, traced_interface
 from limen.safety.program import Interface, Rejected, run_checks, trace_interface
-from limen.task import Budget, Task, gate_passes
+from limen.core.task import Budget, Task, gate_passes
 
 
 _TRANSITIONS: dict[int, tuple] = {}  # id(task) -> (task, transitions): one sample per worker
@@ -55,7 +55,7 @@ def sample_transitions(task: Task, envs: int = 8, steps: int = 24, seed: int = 0
 
 def warm_job(task: str, progress=None, observe: str = "sim") -> dict:
     """A worker's warm-up: the task's sample states, which every candidate's check uses."""
-    from limen.task import load_task
+    from limen.core.task import load_task
     from limen.training import cpu_linalg
 
     cpu_linalg.install()  # the worker's JAX work starts here (limen/training/cpu_linalg.py)
@@ -103,10 +103,10 @@ def with_privileged(task: Task, checked, transitions):
         critic, dim = privileged.get_observation, privileged.obs_dim
     actor = checked.get_observation
 
-    def observe(state):
+    def phi(state):
         return jnp.concatenate([actor(state), critic(state)])
 
-    return observe, dim
+    return phi, dim
 
 
 def passes_cascade(point: dict, budget: Budget) -> bool:
@@ -125,7 +125,7 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
     ``ok: False``, its ``stage``, ``error`` and ``failure`` (``"rejected"`` by a check,
     ``"error"`` in compile or training); this function does not raise for them.
     ``cfg`` defaults to the task's PPO settings. With ``policy_dir``, the trained policy
-    of the best seed is saved there (:mod:`limen.robot.policy`) and ``out["policy"]`` names it.
+    of the best seed is saved there (:mod:`limen.training.policy`) and ``out["policy"]`` names it.
     ``progress(stage=..., chunk=..., chunks=...)`` hears each stage and chunk as it starts,
     and each finished chunk again with ``point`` (steps, per-seed success, episode length
     and, where the task has one, error; seconds of training): a run stopped part-way has
@@ -145,6 +145,31 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
     t0 = time.perf_counter()
     out = {"ok": False, "stage": "check", "error": None, "obs_dim": None, "reward_nodes": None,
            "fitness": 0.0, "per_seed": [], "curves": [], "notes": [], "timings": {}}
+    built = _check_and_compile(task, interface, budget, cfg, seed, say, out, t0)
+    if built is None:  # rejected, contained or broken: ``out`` says which
+        return out
+    checked, trainer, advance, runner = built
+    out["notes"] = checked.notes
+    tag = checkpoint.fingerprint(task.name, task.observe, interface.observation,
+                                 interface.reward, budget._asdict(), asdict(cfg), seed)
+    runner = _train(trainer, advance, runner, budget, tag, checkpoint_dir, say, out)
+    _finish(task, interface, checked, runner, cfg, policy_dir, out)
+    out["timings"]["total_s"] = time.perf_counter() - t0
+    if go_on is not None and out["ok"] and out["stage"] == "full" and go_on[1](out):
+        say(stage="trained", result=out)  # the caller keeps it should the job be stopped now
+        out["continued"] = continue_training(advance, runner, trainer.steps_per_chunk,
+                                             len(out["curves"]), go_on[0], say,
+                                             t0 + go_on[2] - time.perf_counter(),
+                                             out["timings"]["run_s"] / max(1, len(out["curves"])
+                                                 - out.get("resumed", {}).get("chunk", 0)))
+        out["timings"]["total_s"] = time.perf_counter() - t0
+    return out
+
+
+def _check_and_compile(task: Task, interface: Interface, budget: Budget, cfg: PPOConfig,
+                       seed: int, say, out: dict, t0: float):
+    """Trace and check the candidate, and compile its trainer beside the jit/finite checks:
+    ``(checked, trainer, advance, runner)``, or None with the failure in ``out``."""
     say(stage="check")
     stage = "check"
     try:
@@ -159,8 +184,8 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
             out["timings"]["check_s"] = time.perf_counter() - t0
             stage = "compile"
             say(stage="compile")
-            observe, privileged_dim = with_privileged(task, checked, trans)
-            trainer = make_trainer(task, observe, checked.compute_reward, checked.obs_dim,
+            phi, privileged_dim = with_privileged(task, checked, trans)
+            trainer = make_trainer(task, phi, checked.compute_reward, checked.obs_dim,
                                    budget, cfg, privileged_dim)
             keys = jax.random.split(jax.random.key(seed), budget.seeds)
             try:
@@ -173,23 +198,27 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
     except Rejected as e:
         out.update(stage=e.stage, error=e.message, obs_dim=None, failure="rejected")
         out["timings"]["check_s"] = time.perf_counter() - t0
-        return out
+        return None
     except Contained as e:  # its tracing process was stopped at a limit
         out.update(stage="sandbox", error=e.error, obs_dim=None, failure=e.kind)
         out["timings"]["check_s"] = time.perf_counter() - t0
-        return out
+        return None
     except Exception as e:
         out.update(stage=stage, error=f"{type(e).__name__}: {e}", failure="error",
                    trace=traceback.format_exc(limit=6)[-4000:])
         out["timings"]["total_s"] = time.perf_counter() - t0
-        return out
-    out["notes"] = checked.notes
+        return None
+    out["timings"]["compile_s"] = compile_s
+    return checked, trainer, advance, runner
 
+
+def _train(trainer, advance, runner, budget: Budget, tag: str, checkpoint_dir, say,
+           out: dict):
+    """The cascade's chunks, then (if it passes) the full budget's, saved after each chunk
+    where ``checkpoint_dir`` is given and taken up from it; the runner as it ends. A
+    candidate that breaks training is a result in ``out``, not a crash."""
     stage = "cascade"
     try:
-        out["timings"]["compile_s"] = compile_s
-        tag = checkpoint.fingerprint(task.name, task.observe, interface.observation,
-                                     interface.reward, budget._asdict(), asdict(cfg), seed)
         start, runner, done_s = _take_up(checkpoint_dir, tag, runner, trainer.chunks, out)
         job_t0 = time.perf_counter()
         run_t0 = job_t0 - done_s  # the curve's seconds of training go on from the checkpoint's
@@ -214,29 +243,26 @@ def evaluate_interface(task: Task, interface: Interface, budget: Budget | None =
                        per_seed=per_seed.tolist(), passed_cascade=True)
         out["timings"]["run_s"] = time.perf_counter() - job_t0  # this job's (resumed: the rest)
         out["steps_per_seed"] = out["curves"][-1]["steps"]
-    except Exception as e:  # a candidate that breaks training is a result, not a crash
+    except Exception as e:
         out.update(ok=False, stage=stage, error=f"{type(e).__name__}: {e}", failure="error",
                    trace=traceback.format_exc(limit=6)[-4000:])
+    return runner
+
+
+def _finish(task: Task, interface: Interface, checked, runner, cfg: PPOConfig, policy_dir,
+            out: dict) -> None:
+    """The trained policy kept where asked, and notes on what training replaced."""
     if policy_dir is not None and out["ok"] and cfg.network != "mlp":
         out["notes"].append(f"policy not saved: a {cfg.network} policy cannot be exported "
                             "(the NumPy runner and the ROS nodes run MLP policies)")
     elif policy_dir is not None and out["ok"]:
-        out["policy"] = str(save_best_policy(policy_dir, task, interface, checked, runner, out, cfg))
+        out["policy"] = str(save_best_policy(policy_dir, task, interface, checked, runner, out,
+                                             cfg))
     last = out["curves"][-1] if out["curves"] else {}
     if last and max(last.get("nonfinite_obs", [0])) > 0:
         out["notes"].append("get_observation gave NaN/inf during training (replaced by 0)")
     if last and max(last.get("nonfinite_reward", [0])) > 0:
         out["notes"].append("compute_reward gave NaN/inf during training (replaced by 0)")
-    out["timings"]["total_s"] = time.perf_counter() - t0
-    if go_on is not None and out["ok"] and out["stage"] == "full" and go_on[1](out):
-        say(stage="trained", result=out)  # the caller keeps it should the job be stopped now
-        out["continued"] = continue_training(advance, runner, trainer.steps_per_chunk,
-                                             len(out["curves"]), go_on[0], say,
-                                             t0 + go_on[2] - time.perf_counter(),
-                                             out["timings"]["run_s"] / max(1, len(out["curves"])
-                                                 - out.get("resumed", {}).get("chunk", 0)))
-        out["timings"]["total_s"] = time.perf_counter() - t0
-    return out
 
 
 def _take_up(directory, tag: str, runner, chunks: int, out: dict):
@@ -331,7 +357,7 @@ def read_at_budget(result: dict, shorter: Budget, longer: Budget, cfg: PPOConfig
 def save_best_policy(directory, task: Task, interface: Interface, checked, runner, out: dict,
                      cfg: PPOConfig):
     """Save the parameters of the seed with the best final success, and the interface."""
-    from limen.robot.policy import save_policy
+    from limen.training.policy import save_policy
     from limen.safety.program import exported
 
     best = int(np.argmax(out["per_seed"])) if out["per_seed"] else 0

@@ -18,7 +18,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from limen.task import Budget, Task
+from limen.core.task import Budget, Task
 from limen.training.assemble import Trainer, assemble, update_metrics
 from limen.training.config import PPOConfig
 from limen.training.distributions import categorical_logp_entropy, categorical_sample
@@ -46,12 +46,12 @@ def refuse_unsupported(task: Task, budget: Budget, cfg: PPOConfig) -> None:
                          "of num_minibatches")
 
 
-def make_gru_trainer(task: Task, observe, reward, obs_dim: int, budget: Budget,
+def make_gru_trainer(task: Task, phi, reward, obs_dim: int, budget: Budget,
                      cfg: PPOConfig) -> Trainer:
     refuse_unsupported(task, budget, cfg)
     E, T, M, H = budget.num_envs, budget.num_steps, cfg.num_minibatches, cfg.gru_hidden
     steps = plan(budget)
-    envs = Envs(task, observe, reward)
+    envs = Envs(task, phi, reward)
     tx = optimizer(cfg, steps.chunks * steps.updates_per_chunk, per_update=True)
 
     def init_one(key):

@@ -3,7 +3,7 @@ a Gaussian with a state-independent log std, its samples clipped to [-1, 1] for 
 environment; with the running observation statistics that normalise φ.
 
 Parameters are plain dicts of arrays (``{"actor": [{"w", "b"}, ...], "critic": ...}``),
-the form ``limen.robot.policy`` saves and runs with NumPy alone.
+the form ``limen.training.policy`` saves and runs with NumPy alone.
 """
 
 from __future__ import annotations

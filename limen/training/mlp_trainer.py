@@ -13,7 +13,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from limen.task import Budget, Task
+from limen.core.task import Budget, Task
 from limen.training.assemble import Trainer, assemble, update_metrics
 from limen.training.config import PPOConfig
 from limen.training.eval_episodes import evaluate_episodes
@@ -25,9 +25,9 @@ from limen.training.ppo import gae, optimizer, ppo_loss, run_epochs
 from limen.training.rollout import Envs, start_runner, step_envs
 
 
-def make_mlp_trainer(task: Task, observe, reward, obs_dim: int, budget: Budget,
+def make_mlp_trainer(task: Task, phi, reward, obs_dim: int, budget: Budget,
                      cfg: PPOConfig, privileged_dim: int = 0, genes: bool = False) -> Trainer:
-    """``privileged_dim`` > 0: ``observe`` returns φ's ``obs_dim`` values and then that many
+    """``privileged_dim`` > 0: ``phi`` returns φ's ``obs_dim`` values and then that many
     privileged ones (robot mode): the critic reads all, the actor φ's alone.
 
     ``genes``: a genome trainer (limen/genomes/): φ and R take a genome's ``Genes`` as their
@@ -43,7 +43,7 @@ def make_mlp_trainer(task: Task, observe, reward, obs_dim: int, budget: Budget,
     n_act = task.action_dim if continuous else task.num_actions
     act = ACTIVATIONS[cfg.activation]
     norm_on = continuous if cfg.normalize_obs is None else cfg.normalize_obs
-    envs = Envs(task, observe, reward)
+    envs = Envs(task, phi, reward)
     tx = optimizer(cfg, steps.chunks * steps.updates_per_chunk, cfg.anneal_per_update)
 
     full_dim = obs_dim + privileged_dim
@@ -73,7 +73,7 @@ def make_mlp_trainer(task: Task, observe, reward, obs_dim: int, budget: Budget,
         moved, out, r, done, stats = step_envs(bound, runner, env_action(action, continuous),
                                                k_step, k_reset)
         if continuous:  # a time-limit cut is not an end: bootstrap from the final state
-            final_obs, _ = bound.observe(out.state)
+            final_obs, _ = bound.observations(out.state)
             _, final_v = forward(runner.params, runner.obs_stats, final_obs)
             cut = out.done & ~out.terminated
             r = r + cfg.gamma * jax.lax.stop_gradient(final_v) * cut

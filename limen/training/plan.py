@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from limen.task import Budget
+from limen.core.task import Budget
 from limen.training.config import PPOConfig
 
 

@@ -13,7 +13,7 @@ from typing import Any, Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from limen.task import Task
+from limen.core.task import Task
 
 
 def finite(x):
@@ -34,7 +34,7 @@ class Envs(NamedTuple):
     """A task and one candidate's φ and R over a batch of environments (leading axis)."""
 
     task: Task
-    observe_one: Callable  # φ(state)
+    phi_one: Callable  # φ(state)
     reward_one: Callable  # R(state, action, next_state)
 
     def with_genes(self, genes) -> "Envs":
@@ -42,8 +42,8 @@ class Envs(NamedTuple):
         genome (a genome trainer's φ and R take the genes as data; limen/genomes/)."""
         if genes is None:
             return self
-        observe, reward = self.observe_one, self.reward_one
-        return self._replace(observe_one=lambda s: observe(s, genes),
+        phi, reward = self.phi_one, self.reward_one
+        return self._replace(phi_one=lambda s: phi(s, genes),
                              reward_one=lambda s, a, n: reward(s, a, n, genes))
 
     def reset(self, key, n: int):
@@ -53,9 +53,9 @@ class Envs(NamedTuple):
         keys = jax.random.split(key, action.shape[0])
         return jax.vmap(self.task.step)(keys, state, action)
 
-    def observe(self, state):
+    def observations(self, state):
         """φ of each state, and whether any of its values was non-finite."""
-        obs, bad = finite(jax.vmap(self.observe_one)(state))
+        obs, bad = finite(jax.vmap(self.phi_one)(state))
         return obs, jnp.any(bad, axis=-1)
 
     def reward(self, state, action, next_state):
@@ -93,7 +93,7 @@ class Runner(NamedTuple):
 def start_runner(envs: Envs, params, opt_state, k_env, key, n: int, **network) -> Runner:
     """A runner on ``n`` fresh episodes; ``network`` sets the network's own fields."""
     env_state = envs.reset(k_env, n)
-    obs, _ = envs.observe(env_state)
+    obs, _ = envs.observations(env_state)
     zeros = jnp.zeros((n,), jnp.float32)
     return Runner(params, opt_state, env_state, obs, key, zeros,
                   jnp.zeros((n, envs.task.metric_size), jnp.float32), zeros, **network)
@@ -109,7 +109,7 @@ def step_envs(envs: Envs, runner: Runner, action, k_step, k_reset):
     out = envs.step(k_step, runner.env_state, action)
     r, r_bad = envs.reward(runner.env_state, action, out.state)
     next_state = tree_where(out.done, envs.reset(k_reset, action.shape[0]), out.state)
-    next_obs, obs_bad = envs.observe(next_state)
+    next_obs, obs_bad = envs.observations(next_state)
     ep_return = runner.ep_return + r
     ep_metric = runner.ep_metric + out.metric
     ep_len = runner.ep_len + 1

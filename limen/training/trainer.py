@@ -15,7 +15,7 @@ import time
 
 import jax
 
-from limen.task import Budget, Task
+from limen.core.task import Budget, Task
 from limen.training.assemble import Trainer
 from limen.training.config import PPOConfig, check_config
 from limen.training.gru_trainer import make_gru_trainer
@@ -24,11 +24,11 @@ from limen.training.mlp_trainer import make_mlp_trainer
 TRAINERS = {"mlp": make_mlp_trainer, "gru": make_gru_trainer}  # by PPOConfig.network
 
 
-def make_trainer(task: Task, observe, reward, obs_dim: int, budget: Budget,
+def make_trainer(task: Task, phi, reward, obs_dim: int, budget: Budget,
                  cfg: PPOConfig = PPOConfig(), privileged_dim: int = 0,
                  genes: bool = False) -> Trainer:
-    """The trainer of φ (``observe``, ``obs_dim`` values) and R (``reward``) on ``task``.
-    ``privileged_dim``: ``observe`` appends that many values that only the critic reads
+    """The trainer of φ (``phi``, ``obs_dim`` values) and R (``reward``) on ``task``.
+    ``privileged_dim``: ``phi`` appends that many values that only the critic reads
     (robot mode's asymmetric actor-critic; the MLP trainer only). ``genes``: a genome
     trainer, φ and R taking a genome as data (limen/genomes/; the MLP trainer only)."""
     check_config(task, cfg)
@@ -36,14 +36,14 @@ def make_trainer(task: Task, observe, reward, obs_dim: int, budget: Budget,
         raise ValueError(f"genomes as data (--batch) need the MLP trainer, not network "
                          f"{cfg.network!r}")
     if genes:
-        return make_mlp_trainer(task, observe, reward, obs_dim, budget, cfg, privileged_dim,
+        return make_mlp_trainer(task, phi, reward, obs_dim, budget, cfg, privileged_dim,
                                 genes=True)
     if not privileged_dim:
-        return TRAINERS[cfg.network](task, observe, reward, obs_dim, budget, cfg)
+        return TRAINERS[cfg.network](task, phi, reward, obs_dim, budget, cfg)
     if cfg.network != "mlp":
         raise ValueError(f"robot mode's privileged critic needs the MLP trainer, not "
                          f"network {cfg.network!r}")
-    return make_mlp_trainer(task, observe, reward, obs_dim, budget, cfg, privileged_dim)
+    return make_mlp_trainer(task, phi, reward, obs_dim, budget, cfg, privileged_dim)
 
 
 def compile_threads() -> int:

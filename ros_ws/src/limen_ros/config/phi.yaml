@@ -10,7 +10,7 @@ limen_phi:
     warn_period_s: 2.0      # at most one dropped-input warning per period
     sync: stamp             # frames by step stamp (unstamped input by arrival); arrival: ignore stamps
     input: fields           # one topic per raw field; frame: /limen/<task>/raw_frame, one message a step
-    sample: auto            # draw discrete actions (auto: for discrete tasks), as limen.robot.rollout does
+    sample: auto            # draw discrete actions (auto: for discrete tasks), as limen.jobs.rollout does
     seed: 0                 # ... from this seed
     executor: events        # rclpy's EventsExecutor; anything else the default executor
     rt_priority: 0          # > 0: the callbacks on SCHED_FIFO at this priority

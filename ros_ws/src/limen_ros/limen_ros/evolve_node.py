@@ -27,36 +27,28 @@ def trainer(task: str, ppo: str) -> tuple[dict, dict]:
         if not isinstance(overrides, dict):
             raise ValueError(f"ppo: {ppo!r} is not a JSON object")
         return overrides, {}
-    if ppo == "ours":
-        return {}, {}
-    from limen.training.config import preset_overrides
-    from limen.task import load_task
-    return preset_overrides(load_task(task), ppo)
+    from limen.training.config import trainer_preset
+    return trainer_preset(task, ppo)
 
 
 def run_settings(p: dict, store, ppo: dict, budget: dict):
-    """The run's Settings: those it was started with (its iterations may change), else
-    the parameters'. ValueError for a bad one."""
-    from limen.evolution.evolve import Settings
+    """The run's Settings: those it was started with (``Settings.resume``, the CLI's rule:
+    its iterations may change, its trainer and observe mode may not), else the
+    parameters'. ValueError for a bad one."""
+    from limen.core.settings import Settings
 
     if store.exists():
-        saved = store.settings()
-        saved.pop("created", None)
-        settings = Settings(**saved)
-        settings.iterations = p["iterations"]
-        if p["ppo"] != "ours" and ppo != settings.ppo:
-            raise SystemExit(f"evolve: ppo:={p['ppo']}: a resumed run keeps the trainer "
-                             f"it started with ({settings.ppo or 'ours'})")
-        return settings
+        return Settings.resume(store, {"iterations": p["iterations"],
+                                       "observe": p["observe"] or None,
+                                       "ppo": None if p["ppo"] == "ours" else ppo})
     llm = {k: p[k] for k in ("model", "base_url") if p[k]}
-    return Settings(task=p["task"], mutator=p["mutator"],
-                    iterations=p["iid"] or p["iterations"], seed=p["seed"],
-                    budget=budget, ppo=ppo, seconds=p["seconds"],
-                    memory_mb=p["memory_mb"], evolve=p["evolve"],
-                    iid=p["iid"] > 0, llm=llm,
-                    max_cost=p["max_cost"] if p["max_cost"] >= 0 else None,
-                    save_policies=p["save_policies"], fitness=p["fitness"],
-                    observe=p["observe"])
+    return Settings.start({
+        "task": p["task"], "mutator": p["mutator"], "iterations": p["iid"] or p["iterations"],
+        "seed": p["seed"], "budget": budget, "ppo": ppo, "seconds": p["seconds"],
+        "memory_mb": p["memory_mb"], "evolve": p["evolve"], "iid": p["iid"] > 0, "llm": llm,
+        "max_cost": p["max_cost"] if p["max_cost"] >= 0 else None,
+        "save_policies": p["save_policies"], "fitness": p["fitness"],
+        "observe": p["observe"] or "sim"})
 
 
 class Evolve(Node):
@@ -67,7 +59,7 @@ class Evolve(Node):
 
         from limen.evolution.distributed import Dispatcher, DistributedEvolution
         from limen.evolution.evolve import Evolution
-        from limen.evolution.store import RunStore
+        from limen.core.store import RunStore
 
         p = {name: self.declare_parameter(name, default).value for name, default in [
             ("task", "gridworld-easy"), ("iterations", 10), ("mutator", "offline"), ("seed", 0),
@@ -77,7 +69,7 @@ class Evolve(Node):
             # LLM mutation, as the CLI's flags (the key comes from the environment)
             ("evolve", "joint"), ("iid", 0), ("max_cost", -1.0), ("model", ""),
             ("base_url", ""), ("save_policies", False), ("fitness", "final"),
-            ("observe", "sim")]}
+            ("observe", "")]}  # "": sim for a new run, the run's own on resume
         if not p["out"]:
             raise SystemExit("evolve: set the run directory: --ros-args -p out:=runs/NAME")
         budget = {k: p[k] for k in (*BUDGET_INT, "cascade_threshold") if p[k] >= 0}

@@ -1,20 +1,20 @@
 """The ``sim`` node's external-control mode: it steps an episode on the actions a robot-side
 policy publishes, as a robot would move, instead of evaluating candidates.
 
-Each step's raw state goes out stamped (``limen.robot.stamps``); the action for that stamp
+Each step's raw state goes out stamped (``limen.rosio.stamps``); the action for that stamp
 (``phi``'s ``phi_action``, or any Float32MultiArray on ``action_topic``; an unstamped one
-counts for the current step) is applied with :class:`limen.robot.rollout.Episode`, the same
-stepping :func:`limen.robot.rollout.rollout` uses. ``rate`` > 0: once the first action has come, a step
+counts for the current step) is applied with :class:`limen.jobs.rollout.Episode`, the same
+stepping :func:`limen.jobs.rollout.rollout` uses. ``rate`` > 0: once the first action has come, a step
 every 1/rate s on the action that has arrived, else the previous one again (counted
 ``missed``; ``round_trip_ms``: how long actions took after their state went out, from
 step 1 on, as step 0 waits on discovery);
 ``rate`` 0: lockstep, each step waits for its action. A state not yet
 answered is re-sent every ``resend_s`` (discovery may lose the first).
-With ``raw_frame`` each state also goes out as one message (``limen.robot.raw_frame``, for
+With ``raw_frame`` each state also goes out as one message (``limen.rosio.raw_frame``, for
 ``phi -p input:=frame``). With ``observe:=robot`` a state goes out as what the robot's
 drivers publish instead: the task's sensors, read by its sensor model (the same draws as
-``limen.robot.rollout`` for the seed), as standard messages on ``<message>_topic``
-(``limen.robot.robot_bags``); the bag then holds those and the privileged state apart. At the end: the final state, then the outcome on ``/limen/status/sim`` and, with
+``limen.jobs.rollout`` for the seed), as standard messages on ``<message>_topic``
+(``limen.rosio.robot_bags``); the bag then holds those and the privileged state apart. At the end: the final state, then the outcome on ``/limen/status/sim`` and, with
 ``out``, ``<out>/episode-<seed>.json`` and a bag of the episode (obs as φ published them,
 reward from ``interface`` if given, else 0).
 """
@@ -49,9 +49,9 @@ class ExternalControl:
         import jax
         jax.config.update("jax_platforms", "cpu")
 
-        from limen.robot.bags import Encoder, task_raw_fields, topic
-        from limen.robot.rollout import Episode
-        from limen.task import load_task
+        from limen.rosio.bags import Encoder, task_raw_fields, topic
+        from limen.jobs.rollout import Episode
+        from limen.core.task import load_task
 
         if not p["task"]:
             raise SystemExit("sim: control:=external needs -p task:=NAME")
@@ -61,18 +61,18 @@ class ExternalControl:
         self.encoder = Encoder(task.name, task_raw_fields(task).keys())
         self.start_ns = time.time_ns()
         self.robot = None
-        if task.observe == "robot":  # the robot's messages: limen.robot.robot_bags
-            from limen.robot.robot_bags import RobotEncoder, robot_topic
-            from limen.robot.rollout import Sensing
+        if task.observe == "robot":  # the robot's messages: limen.rosio.robot_bags
+            from limen.rosio.robot_bags import RobotEncoder, robot_topic
+            from limen.jobs.rollout import Sensing
             self.robot = RobotEncoder(task, list(task_raw_fields(task)), self.start_ns)
             self.sensing, self.readings = Sensing(task, self.episode.start), {}
             self.robot_topics = {
                 robot_topic(task.name, m): node.declare_parameter(
                     f"{m}_topic", robot_topic(task.name, m)).value
                 for m in self.robot.messages.names}
-        self.frame = None  # raw_frame:=true: each state also as one message (limen.robot.raw_frame)
+        self.frame = None  # raw_frame:=true: each state also as one message (limen.rosio.raw_frame)
         if p["raw_frame"]:
-            from limen.robot import raw_frame
+            from limen.rosio import raw_frame
             from limen.robot.phi import FrameLayout
             self.frame = (raw_frame, FrameLayout(task_raw_fields(task)), node.create_publisher(
                 Float64MultiArray, topic(task.name, raw_frame.TOPIC), STREAM_QOS))
@@ -100,7 +100,7 @@ class ExternalControl:
         return self.start_ns + t * self.dt_ns
 
     def _publish(self, raw: dict, stamp: int) -> None:
-        from limen.robot.bags import Trajectory
+        from limen.rosio.bags import Trajectory
 
         self.published.setdefault(stamp, time.monotonic())
         if self.robot is not None:
@@ -124,7 +124,7 @@ class ExternalControl:
             pub.publish(module.encode(layout, raw, stamp))
 
     def _on_obs(self, data: bytes):
-        from limen.robot import cdr_decode
+        from limen.rosio import cdr_decode
 
         try:
             values, stamp = cdr_decode.multiarray(data, "f")
@@ -134,7 +134,7 @@ class ExternalControl:
             self.obs[stamp] = values.copy()
 
     def _on_action(self, data: bytes):
-        from limen.robot import cdr_decode
+        from limen.rosio import cdr_decode
 
         try:
             values, stamp = cdr_decode.multiarray(data, "f")
@@ -214,7 +214,7 @@ class ExternalControl:
 
     def _write(self, raw, action, metric) -> str:
         """The episode as a LIMEN bag: obs as φ published them (zeros where none came)."""
-        from limen.robot.bags import Trajectory, write_bag
+        from limen.rosio.bags import Trajectory, write_bag
 
         dim = len(next(iter(self.obs.values()))) if self.obs else 1
         obs = np.stack([self.obs.get(s, np.zeros(dim, np.float32)) for s in self.applied])
@@ -230,7 +230,7 @@ class ExternalControl:
         if not self.p["interface"]:
             return np.zeros(len(action), np.float32)
         from limen.safety.program import Interface
-        from limen.robot.rollout import interface_functions
+        from limen.jobs.rollout import interface_functions
 
         _, reward = interface_functions(self.task, Interface.from_text(
             Path(self.p["interface"]).read_text()))

@@ -1,10 +1,10 @@
 """``phi``: the robot-side preprocessing node. Raw state topics in, φ(state) out.
 
 Loads an exported interface (.py from a run), assembles one frame per step from the
-task's raw topics (``limen.robot.bags`` names them; stamped messages by their step stamp,
+task's raw topics (``limen.rosio.bags`` names them; stamped messages by their step stamp,
 ``limen.robot.phi``), applies φ compiled ahead of time for one frame and publishes the
 observation with the frame's stamp; with ``policy`` set it also runs the exported
-policy and publishes its action (same stamp; discrete actions drawn as ``limen.robot.rollout``
+policy and publishes its action (same stamp; discrete actions drawn as ``limen.jobs.rollout``
 draws them for ``seed``). Bad input is counted and dropped with a
 throttled warning; the node keeps running. Callbacks run on rclpy's EventsExecutor
 (``executor:=events``, the default) where it exists: the wait-set executor costs
@@ -27,7 +27,7 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import (Float32MultiArray, Float64MultiArray,  # noqa: E402
                           Int32MultiArray, String)
 
-from limen.robot import cdr, cdr_decode  # noqa: E402
+from limen.rosio import cdr, cdr_decode  # noqa: E402
 from limen_ros._common import STATUS, STREAM_QOS, run, to_msg  # noqa: E402
 
 
@@ -37,9 +37,9 @@ class Phi(Node):
         import jax
         jax.config.update("jax_platforms", "cpu")
 
-        from limen.robot.bags import JOINT_FIELDS, raw_field_topic, task_raw_fields, topic
+        from limen.rosio.bags import JOINT_FIELDS, raw_field_topic, task_raw_fields, topic
         from limen.robot.phi import FrameAssembler, FramePhi
-        from limen.task import load_task
+        from limen.core.task import load_task
 
         p = {name: self.declare_parameter(name, default).value for name, default in [
             ("task", "gridworld-easy"), ("interface", ""), ("policy", ""), ("obs_topic", ""),
@@ -74,7 +74,7 @@ class Phi(Node):
             self.phi = FramePhi(p["interface"], task, self.assembler.layout)
         self.arrays_stamped = False  # did the last raw array carry a stamp?
         self.policy = self._load_policy(p["policy"]) if p["policy"] else None
-        # discrete actions drawn from the policy, one draw per frame, as limen.robot.rollout does
+        # discrete actions drawn from the policy, one draw per frame, as limen.jobs.rollout does
         # for the same seed (sample:=auto: for discrete tasks)
         sample = task.discrete if p["sample"] == "auto" else p["sample"] in ("true", "1", True)
         self.rng = np.random.default_rng(p["seed"]) if sample else None
@@ -85,12 +85,12 @@ class Phi(Node):
         self.pub_act = self.create_publisher(Float32MultiArray, topic(task.name, "phi_action"),
                                              STREAM_QOS)
         self.pub_status = self.create_publisher(String, STATUS + "/phi", 10)
-        # raw=True: the callbacks get CDR bytes and decode them (limen.robot.cdr_decode), far
+        # raw=True: the callbacks get CDR bytes and decode them (limen.rosio.cdr_decode), far
         # cheaper than rclpy's message objects
         if self.robot:
             pass  # RobotInput subscribed to the robot's topics
-        elif p["input"] == "frame":  # one message a step (limen.robot.raw_frame)
-            from limen.robot.raw_frame import TOPIC, FrameReader
+        elif p["input"] == "frame":  # one message a step (limen.rosio.raw_frame)
+            from limen.rosio.raw_frame import TOPIC, FrameReader
             self.reader = FrameReader(self.assembler.layout)
             self.create_subscription(Float64MultiArray, topic(task.name, TOPIC), self._on_frame,
                                      STREAM_QOS, raw=True)
@@ -111,7 +111,7 @@ class Phi(Node):
 
     @staticmethod
     def _load_policy(path):
-        from limen.robot.policy import load_policy  # a run's policies/<id>/ (NumPy only)
+        from limen.training.policy import load_policy  # a run's policies/<id>/ (NumPy only)
         return load_policy(path)
 
     def _undecodable(self, why):

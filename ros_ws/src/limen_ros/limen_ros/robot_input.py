@@ -2,7 +2,7 @@
 messages (sensor_msgs/JointState, Imu, nav_msgs/Odometry, geometry_msgs/PointStamped ...
 as the task's SENSOR_MESSAGES list them), on topics that are parameters
 (``<message>_topic``; config/go1.yaml and config/panda.yaml name a robot's), decoded by
-hand (``limen.robot.sensor_msgs``) into the sensors φ reads. A φ that reads anything but
+hand (``limen.rosio.sensor_msgs``) into the sensors φ reads. A φ that reads anything but
 the sensors is refused at start, naming the field (``limen.robot.phi.refuse_unsensed``).
 """
 
@@ -18,8 +18,8 @@ from limen_ros._common import STREAM_QOS
 class RobotInput:
     def __init__(self, node, task, p: dict):
         from limen.robot.phi import FrameAssembler, SensedPhi
-        from limen.robot.robot_bags import robot_topic, sensor_messages
-        from limen.robot.sensor_msgs import full_type
+        from limen.rosio.robot_bags import robot_topic, sensor_messages
+        from limen.rosio.sensor_msgs import full_type
 
         self.node = node
         self.messages = m = sensor_messages(task)

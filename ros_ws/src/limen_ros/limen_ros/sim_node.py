@@ -4,7 +4,7 @@ Several sim nodes share the candidate stream (``limen.evolution.distributed.Clai
 node may hold several claimants (``workers``, or ``devices`` × ``workers_per_device``),
 each with its own sandboxed worker. Work runs in threads (into the worker processes) so
 the node keeps heartbeating. For a rollout job it also publishes the trajectory per step
-(raw arrays stamped with their step, ``limen.robot.stamps``). With ``control:=external`` it
+(raw arrays stamped with their step, ``limen.rosio.stamps``). With ``control:=external`` it
 claims nothing and instead steps one episode on the actions a robot-side policy
 publishes, at ``rate`` Hz or in lockstep (``external_control.py``).
 """
@@ -31,7 +31,7 @@ class Slot:
     def __init__(self, name: str, env: dict):
         from limen.evolution.distributed import Claimant
         from limen.safety.sandbox import Worker
-        from limen.task import worker_env
+        from limen.core.task import worker_env
 
         self.claimant = Claimant(name)
         self.worker = Worker(env=worker_env(None, env))
@@ -116,7 +116,7 @@ class Sim(Node):
                 self._claim(slot, c.on_done(m))
 
     def _work(self, slot: Slot, job):
-        from limen.robot import sim_jobs
+        from limen.jobs import sim as sim_jobs
 
         payload = job["payload"]
         try:
@@ -134,12 +134,12 @@ class Sim(Node):
         """Publish the rollout per step on its topics: the same CDR bytes as the bag."""
         import importlib
 
-        from limen.robot.bags import Encoder
+        from limen.rosio.bags import Encoder
 
         enc = Encoder(task, traj.raw.keys())
         if traj.sensed is not None:  # robot mode: the robot's messages, the privileged apart
-            from limen.robot.robot_bags import RobotEncoder
-            from limen.task import load_task
+            from limen.rosio.robot_bags import RobotEncoder
+            from limen.core.task import load_task
             enc = RobotEncoder(load_task(task, "robot"), list(traj.raw), time.time_ns())
         for i in range(traj.steps):
             for topic, msgtype, data in enc.step(traj, i, time.time_ns(), stamped=True):
@@ -163,7 +163,7 @@ class Sim(Node):
                 self._claim(slot, c.on_claim_lost())
 
     def _drain(self):
-        from limen.robot.sim_jobs import describe
+        from limen.jobs.sim import describe
 
         while not self.outbox.empty():
             slot, job, result = self.outbox.get()

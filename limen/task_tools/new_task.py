@@ -1,12 +1,12 @@
 """``limen new-task``: a commented task file to start from, which passes ``limen check-task``
-as written (``limen.authoring.templates``)."""
+as written (``limen.task_tools.templates``)."""
 
 from __future__ import annotations
 
 import re
 from pathlib import Path
 
-from limen.authoring import templates
+from limen.task_tools import templates
 
 KINDS = ("gridworld", "mujoco")
 NAME = re.compile(r"^[a-z][a-z0-9-]*$")

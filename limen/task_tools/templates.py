@@ -16,7 +16,7 @@ a run, then evolve it (README, "Your own task", walks through every part):
 from xminigrid.core.goals import AgentHoldGoal
 
 from limen.authoring.gridworld import tile, xland_task
-from limen.task import Budget
+from limen.core.task import Budget
 
 TASK = xland_task(
     name="{name}",
@@ -65,7 +65,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from limen.authoring import mujoco as mj
-from limen.task import Budget
+from limen.core.task import Budget
 
 TASK_NAME = "{name}"
 MODEL = {model}  # the scene file; None: the inline example below

@@ -13,7 +13,7 @@ import numpy as np
 
 def transfer(task, interface, policy, episodes: int, first_seed: int = 0) -> dict:
     """Roll ``policy`` out ``episodes`` times (seeds first_seed, first_seed + 1, ...)."""
-    from limen.robot.rollout import interface_functions, rollout
+    from limen.jobs.rollout import interface_functions, rollout
 
     if task.native is None:
         raise ValueError(f"task {task.name} has no native simulator to transfer to")
@@ -49,9 +49,9 @@ def _on_the_cpu():
 def transfer_job(task: str, observation: str, reward: str, policy_dir: str, episodes: int,
                  observe: str = "sim", first_seed: int = 0, progress=None) -> dict:
     """:func:`transfer` in a sandboxed worker (the interface is untrusted code)."""
-    from limen.robot.policy import load_policy
+    from limen.training.policy import load_policy
     from limen.safety.program import Interface
-    from limen.task import load_task
+    from limen.core.task import load_task
     from limen.training import cpu_linalg
 
     cpu_linalg.install()
@@ -66,7 +66,7 @@ def keep(policy_dir, result: dict, task: str, mjx_success: float | None) -> dict
     import json
     from pathlib import Path
 
-    from limen.evolution.store import atomic_write
+    from limen.core.store import atomic_write
 
     record = {**result, "task": task, "policy": str(policy_dir), "mjx_success": mjx_success}
     atomic_write(Path(policy_dir) / "transfer.json", json.dumps(record, indent=1))

@@ -15,7 +15,7 @@ import json
 import math
 import re
 
-from limen.authoring.check_programs import (ZERO_OBSERVATION, ZERO_REWARD, checked,
+from limen.task_tools.check_programs import (ZERO_OBSERVATION, ZERO_REWARD, checked,
                                             checked_many, difference, values)
 from limen.mutators.offline import LIBRARIES
 from limen.safety.program import Interface

@@ -15,7 +15,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from limen.robot.stamps import STAMP_PREFIX, stamp_label
+from limen.rosio.stamps import STAMP_PREFIX, stamp_label
 
 HEADER = b"\x00\x01\x00\x00"  # CDR, little-endian, no options
 _U32, _I32U32, _F32 = struct.Struct("<I"), struct.Struct("<iI"), struct.Struct("<f")

@@ -3,7 +3,7 @@
 limits the rate (results/README.md). ``/limen/<task>/raw_frame`` is a
 ``std_msgs/Float64MultiArray``: one layout dim per raw field in the task's order
 (label = the field's name, size = stride = its number of values), then the step stamp's
-dim (``limen.robot.stamps``); data = the fields' values row-major, as float64 (integer fields
+dim (``limen.rosio.stamps``); data = the fields' values row-major, as float64 (integer fields
 are exact up to 2^53). ``phi -p input:=frame`` reads it.
 """
 
@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from limen.robot import cdr
-from limen.robot.stamps import STAMP_PREFIX, stamp_label
+from limen.rosio import cdr
+from limen.rosio.stamps import STAMP_PREFIX, stamp_label
 
 TOPIC = "raw_frame"
 

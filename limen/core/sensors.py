@@ -16,7 +16,7 @@ A MuJoCo task lists the sensors its robot has (``SENSORS`` beside its hooks)::
 position and heading) and ``noise`` (Gaussian white noise, std, drawn afresh each control
 step). All draws come from the episode's key, so an episode's readings are reproducible.
 
-In robot mode (``--observe robot``, :mod:`limen.robot.mode`) φ receives only these
+In robot mode (``--observe robot``, :mod:`limen.core.mode`) φ receives only these
 readings, as ``state.sensors[name]``; the reward and the success metric still read the
 full simulator state.
 """
@@ -103,7 +103,7 @@ def advance_errors(sensors: dict, errors: dict, count, dt: float) -> dict:
 def error_at(sensors: dict, errors: dict, count) -> dict:
     """name -> each sensor's error at control step ``count``: bias, drift and this step's
     white noise. It does not depend on the state, so the native twin adds the very same
-    draws to its float64 truth (limen.robot.rollout)."""
+    draws to its float64 truth (limen.jobs.rollout)."""
     key = _step_key(errors["key"], count, 0)
     out = {}
     for n, s in sensors.items():

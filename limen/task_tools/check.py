@@ -13,13 +13,13 @@ from __future__ import annotations
 
 import time
 
-from limen.authoring.check_contract import check_contract
-from limen.authoring.check_hints import check_hints
-from limen.authoring.check_programs import checked
-from limen.authoring.check_report import TaskReport, format_report
+from limen.task_tools.check_contract import check_contract
+from limen.task_tools.check_hints import check_hints
+from limen.task_tools.check_programs import checked
+from limen.task_tools.check_report import TaskReport, format_report
 from limen.safety.program import Interface
 
-# What a task object must have before anything can be checked (limen.task.Task).
+# What a task object must have before anything can be checked (limen.core.task.Task).
 REQUIRED = ("name", "state_doc", "default_observation", "default_reward", "reset", "step",
             "success", "num_actions", "action_dim", "max_steps", "budget", "metric_size",
             "constants", "offline", "family")
@@ -30,7 +30,7 @@ class TaskLoadError(Exception):
 
 
 def load(name: str):
-    from limen.task import load_task
+    from limen.core.task import load_task
 
     try:
         task = load_task(name)
@@ -39,7 +39,7 @@ def load(name: str):
     missing = [a for a in REQUIRED if not hasattr(task, a)]
     if missing:
         raise TaskLoadError(f"{name}: TASK lacks {', '.join(missing)} (build it with "
-                            "limen.task.Task)")
+                            "limen.core.task.Task)")
     return task
 
 
@@ -94,18 +94,18 @@ def check_default(report, task, transitions):
 
 
 def check_robot(report, task, transitions) -> None:
-    """Robot mode (limen/robot/mode.py), where the task declares sensors: the contract and
+    """Robot mode (limen/core/mode.py), where the task declares sensors: the contract and
     its messages, the robot default φ and every sensor feature of the hints, checked on
     the sampled states with an episode's sensor errors drawn onto them."""
     if not task.sensors:
         if task.family == "mujoco":
             report.add("robot", "sensors", "SENSORS", "note", "no SENSORS: no robot mode "
-                       "(--observe robot); see limen/authoring/sensors.py")
+                       "(--observe robot); see limen/core/sensors.py")
         return
     import jax
 
-    from limen.robot.mode import add_sensor_errors, robot_task
-    from limen.robot.robot_bags import sensor_messages
+    from limen.core.mode import add_sensor_errors, robot_task
+    from limen.rosio.robot_bags import sensor_messages
 
     try:
         robot = robot_task(task)
@@ -129,7 +129,7 @@ def check_robot(report, task, transitions) -> None:
     library = LIBRARIES.get(task.family)
     if library is None or not robot.offline:
         return
-    from limen.authoring.check_programs import ZERO_REWARD, checked_many
+    from limen.task_tools.check_programs import ZERO_REWARD, checked_many
     names = list(library.feature_names(robot.offline))
     probes, failures = [], []  # per feature: the interface to check, or why it has none
     for name in names:

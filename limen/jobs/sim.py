@@ -7,9 +7,11 @@ import json
 import time
 from pathlib import Path
 
+from limen.jobs.evaluate import EvalJob, evaluate_job, run_job
 from limen.safety.sandbox import Limits, Worker
 
-EVALUATE_KEYS = ("task", "observation", "reward", "budget", "ppo", "seed")
+
+ROLLOUT = "limen.jobs.sim:rollout_job"
 
 
 def _limits(payload: dict) -> Limits:
@@ -17,28 +19,22 @@ def _limits(payload: dict) -> Limits:
 
 
 def evaluate(payload: dict, worker: Worker) -> dict:
-    """``limen.evolution.evolve:evaluate_job`` in the sandbox, exactly as ``Evolution`` runs it
+    """``limen.jobs.evaluate:evaluate_job`` in the sandbox, exactly as ``Evolution`` runs it
     (with ``longer``, --fitness robust's archive, where the driver sent one)."""
-    from limen.evolution.evolve import run_job
-
-    kwargs = {k: payload[k] for k in EVALUATE_KEYS}
-    if "observe" in payload:  # a robot-mode run's jobs name their mode
-        kwargs["observe"] = payload["observe"]
-    return run_job(worker, {**kwargs, "longer": payload.get("longer")}, _limits(payload))
+    return run_job(worker, EvalJob.from_json(payload).elsewhere(), _limits(payload))
 
 
 def rollout_job(task: str, observation: str, reward: str, budget: dict, ppo: dict, seed: int,
                 policy_dir: str, progress=None, observe: str = "sim") -> dict:
     """What the sandboxed worker runs for a rollout: train one seed (unless ``policy_dir``
-    already holds the candidate's policy), then one episode with :func:`limen.robot.rollout.rollout`
+    already holds the candidate's policy), then one episode with :func:`limen.jobs.rollout.rollout`
     (plain MuJoCo for the MuJoCo tasks, the jitted JAX step for gridworlds)."""
     import numpy as np
 
-    from limen.evolution.evolve import evaluate_job
-    from limen.robot.policy import load_policy
+    from limen.training.policy import load_policy
     from limen.safety.program import Interface
-    from limen.robot.rollout import rollout
-    from limen.task import load_task
+    from limen.jobs.rollout import rollout
+    from limen.core.task import load_task
     from limen.training import cpu_linalg
 
     cpu_linalg.install()  # the worker's JAX work starts here (limen/training/cpu_linalg.py)
@@ -64,16 +60,15 @@ def rollout(payload: dict, worker: Worker, out_dir: str | None = None, on_step=N
     """Roll out the candidate's trained policy (training it first if the run did not keep
     it), write the episode as a bag under ``<run_dir>/bags/<candidate>-<n>``, and hand it to
     ``on_step`` to publish. The policy stays in ``<run_dir>/policies/<candidate>/``."""
-    from limen.robot.bags import Trajectory, write_bag
+    from limen.rosio.bags import Trajectory, write_bag
 
     root = Path(out_dir or payload["run_dir"])
     cid = payload["id"]
     policy_dir = root / "policies" / cid
-    args = {k: payload[k] for k in EVALUATE_KEYS}
-    if "observe" in payload:
-        args["observe"] = payload["observe"]
-    out = worker.run("limen.robot.sim_jobs:rollout_job", {**args, "policy_dir": str(policy_dir)},
-                     limits=_limits(payload))
+    job = EvalJob.from_json(payload)
+    args = {k: getattr(job, k) for k in ("task", "observation", "reward", "budget", "ppo",
+                                         "seed", "observe")}
+    out = worker.run(ROLLOUT, {**args, "policy_dir": str(policy_dir)}, limits=_limits(payload))
     if not out.ok:
         return {"ok": False, "error": out.error, "failure": out.kind}
     v = out.value

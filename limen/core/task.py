@@ -122,12 +122,12 @@ class Task:
     # Sandboxed workers sharing one GPU in ``limen evolve --devices`` (``--workers-per-device``
     # wins): compile-bound tasks keep the GPU busy by compiling several candidates at once.
     workers_per_device: int = 2
-    # Robot mode (limen/robot/mode.py; MuJoCo tasks): the robot's sensors (name ->
-    # limen.authoring.sensors.Sensor) and the default φ over them (``state.sensors``).
+    # Robot mode (limen/core/mode.py; MuJoCo tasks): the robot's sensors (name ->
+    # limen.core.sensors.Sensor) and the default φ over them (``state.sensors``).
     sensors: dict | None = None
     robot_observation: str | None = None
     # How a robot driver publishes those sensors: message name -> (ROS type, {message field:
-    # sensor}) (limen/robot/sensor_msgs.py); sensors in no message the robot-side node knows.
+    # sensor}) (limen/rosio/sensor_msgs.py); sensors in no message the robot-side node knows.
     sensor_messages: dict | None = None
     # Set by robot_task, never by a task file: "robot" where φ reads only the sensors,
     # ``sense(state)`` what φ then receives, and the critic's extra input (the sim default φ).
@@ -177,7 +177,7 @@ def worker_env(task: Task | None, env: dict | None = None) -> dict:
 
 # What pyproject.toml installs tasks/ as: a top-level "tasks" would be any project's.
 TASK_PACKAGE = "limen_tasks"
-_CHECKOUT_TASKS = Path(__file__).resolve().parent.parent / "tasks"
+_CHECKOUT_TASKS = Path(__file__).resolve().parents[2] / "tasks"
 
 
 def task_package():
@@ -226,12 +226,12 @@ _FILE_TASKS: dict[tuple, Task] = {}  # (path, mtime, size) -> the task that file
 
 def load_task(name: str, observe: str = "sim") -> Task:
     """A task by its name (``gridworld-easy``) or by a path to its .py file, in observe
-    mode ``observe`` (``sim``, or ``robot``: limen/robot/mode.py). JAX is left as it is:
+    mode ``observe`` (``sim``, or ``robot``: limen/core/mode.py). JAX is left as it is:
     where a process installs its CPU lowerings, see ``limen.training.cpu_linalg``."""
     task = _load_task(name)
     if observe == "sim":
         return task
-    from limen.robot.mode import observe_task
+    from limen.core.mode import observe_task
     return observe_task(task, observe)
 
 

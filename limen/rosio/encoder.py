@@ -1,12 +1,12 @@
 """One step of a trajectory as (topic, message type, CDR bytes): the topic layout that
-limen/robot/bags.py documents, apart from the bag files so that robot-mode encoding
-(limen/robot/robot_bags.py) builds on it without importing the bags."""
+limen/rosio/bags.py documents, apart from the bag files so that robot-mode encoding
+(limen/rosio/robot_bags.py) builds on it without importing the bags."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from limen.robot import cdr
+from limen.rosio import cdr
 
 JOINT_FIELDS = ("qpos", "qvel")
 

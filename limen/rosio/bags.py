@@ -13,10 +13,10 @@ and the reward (:class:`Trajectory`). Per step, on ``/limen/<task>/...`` (``-`` 
 Messages of one step are written in that order with the same timestamp
 (``start + t * dt``). A trajectory of T actions has T+1 raw states (the states acted
 in, then the final one): the last stamp carries only the raw fields. Bytes are CDR
-encoded by :mod:`limen.robot.cdr`, byte for byte as ``rosbags`` encodes them (``rclpy``'s
+encoded by :mod:`limen.rosio.cdr`, byte for byte as ``rosbags`` encodes them (``rclpy``'s
 ``serialize_message`` adds trailing bytes that other readers reject), and the same
 bytes are what a node publishes live, so a bag and the live stream agree (live raw
-arrays add one layout dim, their step stamp: :mod:`limen.robot.stamps`). Bags are
+arrays add one layout dim, their step stamp: :mod:`limen.rosio.stamps`). Bags are
 written by ``rosbags``; tests read them with the official ``mcap`` + ``mcap_ros2``.
 A bag's custom metadata names the candidate, task, success, steps and dt.
 """
@@ -29,16 +29,16 @@ from pathlib import Path
 
 import numpy as np
 
-from limen.robot import cdr
-# re-exported: where the topic layout lives (limen/robot/encoder.py)
-from limen.robot.encoder import JOINT_FIELDS, Encoder, raw_field_topic, topic  # noqa: F401
+from limen.rosio import cdr
+# re-exported: where the topic layout lives (limen/rosio/encoder.py)
+from limen.rosio.encoder import JOINT_FIELDS, Encoder, raw_field_topic, topic  # noqa: F401
 
 
 
 @dataclass
 class Trajectory:
     """One recorded episode of T actions, wherever it was recorded: a rollout
-    (:func:`limen.robot.rollout.rollout`), a robot's episode, a bag read back."""
+    (:func:`limen.jobs.rollout.rollout`), a robot's episode, a bag read back."""
 
     raw: dict  # field -> (T+1, ...) array: the states acted in, then the final state
     obs: np.ndarray  # (T, obs_dim) float32: φ of the states acted in
@@ -89,7 +89,7 @@ def write_bag(path, traj: Trajectory, task: str, dt: float = 0.05, start_ns: int
               joint_names=None) -> Path:
     """One trajectory as one rosbag2 MCAP bag directory (metadata.yaml + .mcap). A
     robot-mode trajectory (``traj.sensed``) goes as the robot's standard messages plus
-    the simulator's privileged fields (:mod:`limen.robot.robot_bags`)."""
+    the simulator's privileged fields (:mod:`limen.rosio.robot_bags`)."""
     from rosbags.rosbag2 import StoragePlugin, Writer
 
     path = Path(path)
@@ -97,8 +97,8 @@ def write_bag(path, traj: Trajectory, task: str, dt: float = 0.05, start_ns: int
     ts = _typestore()
     robot = {}
     if traj.sensed is not None:
-        from limen.robot.robot_bags import RobotEncoder
-        from limen.task import load_task
+        from limen.rosio.robot_bags import RobotEncoder
+        from limen.core.task import load_task
         enc = RobotEncoder(load_task(task, "robot"), list(traj.raw.keys()), start_ns)
         robot = {"observe": "robot", "start_ns": str(start_ns)}
     else:
@@ -161,8 +161,8 @@ def read_bag(path) -> Trajectory:
             raw[name] = np.stack(series[key])
     action = np.stack(series["action"])
     if robot:
-        from limen.robot.robot_bags import decode_sensed
-        from limen.task import load_task
+        from limen.rosio.robot_bags import decode_sensed
+        from limen.core.task import load_task
         sensed = decode_sensed(load_task(task, "robot"), series, int(custom["start_ns"]),
                                action)
     return Trajectory(raw=raw, obs=np.stack(series["obs"]).astype(np.float32),

@@ -117,30 +117,3 @@ class RunStore:
     def clear_pending(self, cid: str) -> None:
         (self.root / "pending" / f"{cid}.json").unlink(missing_ok=True)
         shutil.rmtree(self.checkpoint_dir(cid), ignore_errors=True)
-
-
-def load_run(path: str | Path) -> dict:
-    """A run's settings, its records (hacking annotated where older runs lack it), its
-    archive and best elite: what ``limen show`` and ``limen report`` read."""
-    from limen.evolution.archive import Archive
-    from limen.evolution.record import best_elite, is_elite
-    from limen.training.hacking import annotate
-
-    store = RunStore(path)
-    if not store.exists():
-        raise ValueError(f"no run at {path} (no run.json)")
-    records = [r if "hacking" in r else annotate(r) for r in store.load()]
-    for r in records:  # limen transfer of a saved policy: its native success, beside MJX
-        moved = Path(path) / "policies" / str(r.get("id")) / "transfer.json"
-        if moved.is_file():
-            try:
-                r["transfer"] = json.loads(moved.read_text())
-            except ValueError:
-                pass  # a half-written file is no transfer
-    archive = Archive()
-    for r in records:
-        if is_elite(r):
-            archive.add(r)
-    best = best_elite(archive.cells.values())
-    return {"path": Path(path), "name": Path(path).name, "settings": store.settings(),
-            "records": records, "archive": archive, "best": best}

@@ -7,7 +7,7 @@ import json
 import sys
 
 
-def add_task_parsers(sub) -> None:
+def add_parsers(sub) -> None:
     t = sub.add_parser("tasks", help="list the tasks, or show one (by name or .py file)")
     t.add_argument("task", nargs="?", default=None, metavar="FILE_OR_NAME",
                    help="show this task in full: a task name or a path to a task file")
@@ -29,7 +29,7 @@ def add_task_parsers(sub) -> None:
 
 
 def cmd_new_task(args) -> int:
-    from limen.authoring.new_task import write_task
+    from limen.task_tools.new_task import write_task
 
     try:
         path = write_task(args.name, args.kind, args.model, args.out)
@@ -43,7 +43,7 @@ def cmd_new_task(args) -> int:
 
 def cmd_check_task(args) -> int:
     """Exit 0 when every check passes, 1 when one fails, 2 when the task does not load."""
-    from limen.authoring.check import TaskLoadError, check_task, format_report
+    from limen.task_tools.check import TaskLoadError, check_task, format_report
 
     _share_compile_cache()
     try:
@@ -59,14 +59,14 @@ def cmd_check_task(args) -> int:
 
 
 def _share_compile_cache() -> None:
-    """Compile into the workers' cache (``limen.task.worker_env``), as they would: checking
+    """Compile into the workers' cache (``limen.core.task.worker_env``), as they would: checking
     the task again after an edit, and the run after that, reuse the state sampler's
     compile (minutes for an MJX task on a CPU). A cache of the user's own wins."""
     import os
 
     import jax
 
-    from limen.task import MIN_COMPILE_TIME, worker_env
+    from limen.core.task import MIN_COMPILE_TIME, worker_env
 
     env = worker_env(None, {})
     if MIN_COMPILE_TIME in env:  # not the user's own (JAX read that at import)
@@ -81,7 +81,7 @@ def _share_compile_cache() -> None:
 
 
 def cmd_tasks(args) -> int:
-    from limen.task import list_tasks, load_task
+    from limen.core.task import list_tasks, load_task
 
     if args.task is not None:
         return _show_task(args.task)
@@ -101,7 +101,7 @@ def _budget_line(b) -> str:
 
 
 def _show_task(name: str) -> int:
-    from limen.task import load_task
+    from limen.core.task import load_task
 
     try:
         t = load_task(name)

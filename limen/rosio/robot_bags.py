@@ -9,7 +9,7 @@ Per step, on ``/limen/<task>/...``:
     privileged/<field>   std_msgs/msg/Float64MultiArray (Int32 for integer fields): every
                          raw field of the simulator state, for the reward and the success
                          metric; a robot has none of these (a bag of a robot may lack them)
-    obs, action, reward  as in limen.robot.bags
+    obs, action, reward  as in limen.rosio.bags
 
 A robot-side φ reads only the ``robot/`` topics (live, the ``phi`` node with
 ``observe:=robot``; offline, ``limen score``), so what it did on the robot and what it did
@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from limen.robot.encoder import Encoder, topic
+from limen.rosio.encoder import Encoder, topic
 
 
 def robot_topic(task: str, message: str) -> str:
@@ -32,8 +32,8 @@ def privileged_topic(task: str, field: str) -> str:
 
 
 def sensor_messages(task):
-    """The task's :class:`limen.robot.sensor_msgs.SensorMessages` (robot mode)."""
-    from limen.robot.sensor_msgs import SensorMessages
+    """The task's :class:`limen.rosio.sensor_msgs.SensorMessages` (robot mode)."""
+    from limen.rosio.sensor_msgs import SensorMessages
 
     if not task.sensors or not task.sensor_messages:
         raise ValueError(f"task {task.name} declares no SENSORS and SENSOR_MESSAGES: it has no "
@@ -53,7 +53,7 @@ class RobotEncoder(Encoder):
 
     def sensors(self, readings: dict, stamp_ns: int) -> list:
         """The robot's messages of one step, from its sensor readings."""
-        from limen.robot.sensor_msgs import full_type
+        from limen.rosio.sensor_msgs import full_type
 
         return [(self.robot[m], full_type(t), data)
                 for m, t, data in self.messages.encode(readings, stamp_ns, self.start_ns)]

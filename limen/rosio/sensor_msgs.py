@@ -1,13 +1,13 @@
 """A task's sensors as the standard ROS 2 messages a real robot's drivers publish them on.
 
-In robot mode φ reads only the robot's sensors (``limen.authoring.sensors``). A task file
+In robot mode φ reads only the robot's sensors (``limen.core.sensors``). A task file
 says which messages carry them (``SENSOR_MESSAGES``: message -> (ROS type, {field key:
 sensor})), so that the robot-side node can subscribe to the driver's own topics instead of
 topics of our making, and the simulator can publish exactly what that driver would.
 :class:`SensorMessages` turns readings into those messages' CDR bytes and the bytes back
 into readings, by hand: the node decodes at up to 1 kHz, and building message objects
 (rclpy, rosbags) costs more than the rest of its step. Bytes are as ``rosbags`` writes
-them (the tests hold them equal to its ``serialize_cdr``); see ``limen.robot.cdr``.
+them (the tests hold them equal to its ``serialize_cdr``); see ``limen.rosio.cdr``.
 
 Field keys (ours) per type:
 
@@ -35,8 +35,8 @@ import struct
 
 import numpy as np
 
-from limen.robot.cdr import Builder
-from limen.robot.cdr_decode import _order, _seq
+from limen.rosio.cdr import Builder
+from limen.rosio.cdr_decode import _order, _seq
 
 G = 9.81  # m/s^2: the accelerometer reads -G x the gravity direction at rest
 _I32U32 = struct.Struct("<iI")

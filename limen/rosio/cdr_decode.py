@@ -16,7 +16,7 @@ import struct
 
 import numpy as np
 
-from limen.robot.stamps import STAMP_PREFIX
+from limen.rosio.stamps import STAMP_PREFIX
 
 _PREFIX = STAMP_PREFIX.encode()
 _ORDER = {b"\x00\x00": ">", b"\x00\x01": "<"}  # CDR_BE, CDR_LE

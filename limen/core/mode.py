@@ -1,6 +1,6 @@
 """Observe modes: what φ may read. ``sim`` (the paper's setting, the default): the whole
 simulator state. ``robot``: only the sensors the task's robot has, as its sensor model
-reads them (``limen.authoring.sensors``), so an interface evolved there can run on the
+reads them (``limen.core.sensors``), so an interface evolved there can run on the
 robot. The reward and the success metric read the full state in both.
 
 ``robot_task(task)`` is the same task in robot mode: reset and step carry the sensor
@@ -15,7 +15,7 @@ from __future__ import annotations
 import dataclasses
 from typing import NamedTuple
 
-from limen.authoring.sensors import (SENSOR_STATE_KEY, advance_errors, check_sensors,
+from limen.core.sensors import (SENSOR_STATE_KEY, advance_errors, check_sensors,
                                      initial_errors, readings, sensor_table)
 
 OBSERVE_MODES = ("sim", "robot")
@@ -179,7 +179,7 @@ def robot_task(task):
         return dataclasses.replace(task, observe="robot")
     if not task.sensors:
         raise ValueError(f"task {task.name} declares no sensors (SENSORS), so it has no robot "
-                         "mode: list what the robot measures (limen/authoring/sensors.py)")
+                         "mode: list what the robot measures (limen/core/sensors.py)")
     if not task.robot_observation:
         raise ValueError(f"task {task.name} has sensors but no robot_observation: the default "
                          "φ of robot mode, over state.sensors")

@@ -1,4 +1,4 @@
-"""The success contract (``limen.task``): what the trainers read from a task to score an
+"""The success contract (``limen.core.task``): what the trainers read from a task to score an
 episode, called as they call it.
 
 ``step`` returns an ``EnvStep`` whose ``metric`` is a float vector of ``metric_size``
@@ -57,7 +57,7 @@ def _check_step(report, task, transitions):
     metric = getattr(out, "metric", None)
     if metric is None or not hasattr(metric, "shape"):
         report.add("success", "step", "EnvStep", "fail",
-                   "step must return limen.task.EnvStep(state, done, terminated, metric)")
+                   "step must return limen.core.task.EnvStep(state, done, terminated, metric)")
         return None
     if tuple(metric.shape) != (task.metric_size,):
         report.add("success", "metric", "metric_size", "fail",

@@ -66,8 +66,8 @@ def checked_many(interfaces: list, task, transitions) -> list:
 def values(program, transitions) -> tuple[np.ndarray, np.ndarray]:
     """φ on every sampled state and R on every sampled transition."""
     states, actions, next_states = transitions
-    observe, seen = observed_on(program, states)
-    obs = jax.jit(jax.vmap(observe))(seen)
+    phi, seen = observed_on(program, states)
+    obs = jax.jit(jax.vmap(phi))(seen)
     reward = jax.jit(jax.vmap(program.compute_reward))(states, actions, next_states)
     return np.asarray(obs, np.float64), np.asarray(reward, np.float64)
 

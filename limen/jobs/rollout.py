@@ -4,18 +4,18 @@ For MuJoCo tasks the physics is the task's native simulator (``task.native()``:
 ``mujoco.mj_step``, float64); for JAX-only tasks (the gridworlds) it is the task's
 own ``step``, jitted, one call per step. Either way φ and R are the interface
 programs, jitted once and called on the state rebuilt from each step's raw record
-(``task.state_from_raw``), and the policy is the NumPy one of :mod:`limen.robot.policy`.
+(``task.state_from_raw``), and the policy is the NumPy one of :mod:`limen.training.policy`.
 The episode's randomness (push plan, target trajectory, grid layout) comes from the
-JAX task's ``reset`` for the same seed. In robot mode (limen/robot/mode.py) φ reads the
+JAX task's ``reset`` for the same seed. In robot mode (limen/core/mode.py) φ reads the
 sensors: the native state's true readings plus the sensor errors that the JAX task
-draws for the same seed (``limen.authoring.sensors.ErrorStream``).
+draws for the same seed (``limen.core.sensors.ErrorStream``).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from limen.robot.bags import Trajectory
+from limen.rosio.bags import Trajectory
 from limen.safety.program import Interface
 
 
@@ -29,8 +29,8 @@ def interface_functions(task, interface: Interface):
 
     checked = traced_interface(task, interface, abstract_transitions(task))
     phi = checked.reads if checked.reads is not None else checked.get_observation
-    observe = jax.jit(lambda s: phi(s).reshape(-1))
-    return observe, jax.jit(checked.compute_reward)
+    phi_fn = jax.jit(lambda s: phi(s).reshape(-1))
+    return phi_fn, jax.jit(checked.compute_reward)
 
 
 class JaxSim:
@@ -112,14 +112,14 @@ def rollout(task, interface: Interface, policy, steps: int | None = None,
     ``sample`` draws discrete actions from the policy (default: for discrete tasks, as
     their success is measured); continuous actions are always the mean. ``functions``:
     :func:`interface_functions` of ``interface``, for many episodes of one interface."""
-    observe, reward = functions or interface_functions(task, interface)
+    phi_fn, reward = functions or interface_functions(task, interface)
     episode = Episode(task, seed, steps)
     sense = Sensing(task, episode.start) if task.sense is not None else None
     rng = np.random.default_rng(seed) if (task.discrete if sample is None else sample) else None
     obs, rewards = [], []
     while not episode.done:
         state = task.state_from_raw(episode.raw)
-        o = np.asarray(observe(sense.read(state) if sense else state), np.float32)
+        o = np.asarray(phi_fn(sense.read(state) if sense else state), np.float32)
         a, nxt = episode.step(policy.act(o, rng) if rng is not None else policy.act(o))
         rewards.append(float(reward(state, a, task.state_from_raw(nxt))))
         obs.append(o)
@@ -136,7 +136,7 @@ class Sensing:
     the errors the JAX task drew for the episode, step by step; a record of them all."""
 
     def __init__(self, task, start_state):
-        from limen.authoring.sensors import SENSOR_STATE_KEY, ErrorStream
+        from limen.core.sensors import SENSOR_STATE_KEY, ErrorStream
 
         self.task = task
         self.errors = ErrorStream(task.sensors, start_state.sim[SENSOR_STATE_KEY],
@@ -147,8 +147,8 @@ class Sensing:
 
     def read(self, state):
         """What φ receives in ``state`` (the next step's, in order from the reset)."""
-        from limen.authoring.sensors import true_readings
-        from limen.robot.mode import Sensed
+        from limen.core.sensors import true_readings
+        from limen.core.mode import Sensed
 
         err = self.errors.at(len(self.records))
         truth = true_readings(self.task.sensors, state, np)

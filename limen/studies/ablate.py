@@ -25,9 +25,11 @@ from pathlib import Path
 
 import numpy as np
 
-from limen.evolution.evolve import Evolution, Settings, run_job
-from limen.evolution.record import trained_default
-from limen.evolution.store import RunStore, atomic_write
+from limen.evolution.evolve import Evolution
+from limen.core.settings import Settings
+from limen.jobs.evaluate import run_job
+from limen.core.record import trained_default
+from limen.core.store import RunStore, atomic_write
 
 CONFIGS = ("default", "reward", "obs", "joint", "iid")
 FRESH_SEEDS = 1000  # re-training uses key(seed + this), as `limen eval --longer`
@@ -102,7 +104,7 @@ class Ablation:
                 return
 
     def retrain_budget(self) -> dict:
-        from limen.task import load_task
+        from limen.core.task import load_task
 
         b = self.base.budget_on(load_task(self.base.task))
         return b._replace(seeds=self.retrain_seeds, cascade_threshold=0.0)._asdict()
@@ -121,8 +123,8 @@ class Ablation:
         seed = self.base.seed + FRESH_SEEDS
         budget = self.retrain_budget()
         # its job in the run, on fresh seeds at the full budget: no policy kept, no 2x
-        job = {**evo.job(best), "budget": budget, "seed": seed, "policy_dir": None,
-               "longer": None, "checkpoint_dir": None}
+        job = replace(evo.job(best), budget=budget, seed=seed, policy_dir=None, longer=None,
+                      checkpoint_dir=None)
         trainer = worker or evo.new_worker()
         try:
             result = run_job(trainer, job,
