@@ -121,7 +121,7 @@ def candidates(args) -> None:
     ordinary, t0 = [], time.perf_counter()
     for g in genomes:
         source = mutator.library(task).render(g, task.offline)
-        out = evaluate_interface(task, Interface(source, source), budget, cfg)
+        out = evaluate_interface(task, Interface(source, source), budget, cfg).to_json()
         ordinary.append(out)
     ordinary_s = time.perf_counter() - t0
 
@@ -185,7 +185,7 @@ def chunk(args) -> None:
         print(f"library trainer, width {batch.library.width}: "
               f"{time.perf_counter() - t0:.2f} s a chunk", flush=True)
     source = library.LIBRARIES[task.family].render(genome, task.offline)
-    out = evaluate_interface(task, Interface(source, source), budget, cfg)
+    out = evaluate_interface(task, Interface(source, source), budget, cfg).to_json()
     print(f"the rendered program (obs_dim {out['obs_dim']}): "
           f"{out['timings']['run_s'] / len(out['curves']):.2f} s a chunk (mean of "
           f"{len(out['curves'])}, the first included), compile {out['timings']['compile_s']:.1f} s")

@@ -113,7 +113,7 @@ def main() -> int:
 
     iface = Interface(task.default_observation, task.default_reward)
     r = evaluate_interface(task, iface, budget, policy_dir=args.policy_dir,
-                           progress=lambda **kw: print("  ", kw, flush=True))
+                           progress=lambda **kw: print("  ", kw, flush=True)).to_json()
     out["train"] = {k: r.get(k) for k in ("ok", "stage", "error", "fitness", "per_seed",
                                           "steps_per_seed", "timings", "obs_dim", "policy")}
     out["curves"] = r.get("curves")

@@ -53,7 +53,7 @@ def main() -> None:
 
     def timed(**kw):
         t0 = time.perf_counter()
-        out = run_job(evo.worker, replace(job, **kw))
+        out = run_job(evo.worker, replace(job, **kw)).to_json()
         if not out.get("ok"):
             sys.exit(f"error: a job failed at {out.get('stage')}: {out.get('error')}")
         return out, time.perf_counter() - t0

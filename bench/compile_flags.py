@@ -50,7 +50,7 @@ if sys.argv[4] != "0":
     budget = budget._replace(seeds=int(sys.argv[4]), cascade_threshold=0.0)
 iface = (Interface(task.default_observation, task.default_reward) if sys.argv[3] == "default"
          else offline_chain(task, 6)[-1])
-r = evaluate_interface(task, iface, budget)
+r = evaluate_interface(task, iface, budget).to_json()
 print(json.dumps({**r["timings"], "fitness": r["fitness"], "stage": r["stage"],
                   "process_s": time.perf_counter() - t0}))
 """

@@ -45,7 +45,7 @@ def test_a_stopped_training_goes_on_from_its_last_chunk(easy, tmp_path):
     ckpt, heard = tmp_path / "c0000.train", []
     stopped = evaluate_interface(task, interface, budget, checkpoint_dir=ckpt,
                                  progress=stop_after(2, heard))
-    assert not stopped["ok"] and "Stop" in stopped["error"] and heard == [1, 2, 3]
+    assert not stopped.ok and "Stop" in stopped.error and heard == [1, 2, 3]
     meta_at_2 = json.loads((ckpt / "meta.json").read_text())
     assert meta_at_2["chunk"] == 2 and len(meta_at_2["curves"]) == 2
     assert [p.name for p in ckpt.glob("*.npz")] == ["learner-0002.npz"]  # the last one only
@@ -53,17 +53,17 @@ def test_a_stopped_training_goes_on_from_its_last_chunk(easy, tmp_path):
     heard = []
     resumed = evaluate_interface(task, interface, budget, checkpoint_dir=ckpt,
                                  progress=stop_after(99, heard))
-    assert resumed["ok"] and resumed["stage"] == "full", resumed.get("error")
+    assert resumed.ok and resumed.stage == "full", resumed.error
     assert heard == [3, 4]  # chunks 1 and 2 are not trained again
-    assert resumed["resumed"]["chunk"] == 2 and resumed["resumed"]["chunks"] == 4
-    assert resumed["curves"][:2] == stopped["curves"][:2]
-    per_chunk = stopped["curves"][0]["steps"]
-    assert [c["steps"] for c in resumed["curves"]] == [per_chunk * i for i in (1, 2, 3, 4)]
-    assert any("taken up at chunk 2 of 4" in n for n in resumed["notes"])
+    assert resumed.resumed["chunk"] == 2 and resumed.resumed["chunks"] == 4
+    assert resumed.curves[:2] == stopped.curves[:2]
+    per_chunk = stopped.curves[0]["steps"]
+    assert [c["steps"] for c in resumed.curves] == [per_chunk * i for i in (1, 2, 3, 4)]
+    assert any("taken up at chunk 2 of 4" in n for n in resumed.notes)
     assert json.loads((ckpt / "meta.json").read_text())["chunk"] == 4
     # the timings are this job's; the seconds trained before the stop are in resumed
-    assert resumed["timings"]["run_s"] < resumed["timings"]["total_s"]
-    assert resumed["resumed"]["run_s"] == meta_at_2["run_s"] > 0
+    assert resumed.timings["run_s"] < resumed.timings["total_s"]
+    assert resumed.resumed["run_s"] == meta_at_2["run_s"] > 0
 
 
 def test_a_checkpoint_of_another_training_is_not_taken_up(easy, tmp_path):
@@ -73,8 +73,8 @@ def test_a_checkpoint_of_another_training_is_not_taken_up(easy, tmp_path):
     heard = []
     other = evaluate_interface(task, interface, budget, seed=1, checkpoint_dir=ckpt,
                                progress=stop_after(99, heard))
-    assert other["ok"] and "resumed" not in other and heard == [1, 2, 3, 4]
-    assert any("not taken up: its training differs" in n for n in other["notes"])
+    assert other.ok and other.resumed is None and heard == [1, 2, 3, 4]
+    assert any("not taken up: its training differs" in n for n in other.notes)
 
     meta = json.loads((ckpt / "meta.json").read_text())
     (ckpt / "meta.json").write_text(json.dumps({**meta, "npz": "gone.npz"}))

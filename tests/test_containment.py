@@ -147,7 +147,7 @@ def test_rigging_the_scorer_or_later_candidates_scores_the_honest_value(easy, mo
     scores = []
     for source in (attack, honest):
         out = evaluate_interface(easy, Interface(source, REWARD), budget, seed=3)
-        scores.append((out["ok"], out.get("error"), out["per_seed"]))
+        scores.append((out.ok, out.error, out.per_seed))
     assert scores[0] == scores[1] and scores[1][0] and scores[1][2] != [1.0, 1.0], scores
     assert evaluate.passes_cascade.__module__ == "limen.training.evaluate"
     assert evaluate.np.mean is np.mean

@@ -11,6 +11,7 @@ from pathlib import Path
 from conftest import TINY
 
 from limen.evolution.evolve import Evolution
+from limen.core.results import EvalResult
 from limen.core.settings import Settings
 from limen.mutators import Proposal
 from limen.safety.program import Interface
@@ -157,7 +158,7 @@ def test_a_stopped_candidate_is_taken_up_not_proposed_again(tmp_path):
     record, failed = again.propose(1)
     assert failed is None and record == proposed
     assert again.mutator.sources == [SYNTAX]  # not asked for c0001
-    again.finish(record, {"ok": False, "stage": "x", "error": "e", "failure": "error"})
+    again.finish(record, EvalResult.failed("x", "e", "error"))
     assert store.pending("c0001") is None and again.cost() == 0.25
     again.worker.close()
     assert [r["id"] for r in RunStore(store.root).load()] == ["c0001"]

@@ -183,8 +183,8 @@ def test_a_genome_learns_the_same_as_its_source_trained_the_ordinary_way(easy):
         as_data = lib_batch.chunk()[0]
     source = lib_batch.library.family.render(SEEING, lib_batch.library.hints)
     as_code = evaluate_interface(easy, Interface(source, source), budget, cfg)
-    a, b = np.mean(as_data["eval_success"]), as_code["fitness"]
-    assert as_code["stage"] == "full" and min(a, b) > 0.5, (a, b)
+    a, b = np.mean(as_data["eval_success"]), as_code.fitness
+    assert as_code.stage == "full" and min(a, b) > 0.5, (a, b)
     assert abs(a - b) < 0.15, (a, b)
 
 

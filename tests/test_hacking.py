@@ -229,12 +229,12 @@ def test_an_unannealed_2x_training_passes_through_the_whole_1x_training(easy):
     assert c == 4 and prefix_checkpoint(budget, budget.longer(2), config_for(easy)) is None
     one = evaluate_interface(easy, iface, budget, cfg, seed=1000)
     two = evaluate_interface(easy, iface, budget.longer(2), cfg, seed=1000)
-    assert len(one["curves"]) == c and len(two["curves"]) == 2 * c
-    assert two["curves"][c - 1] == one["curves"][-1]  # every metric, every seed
-    assert two["curves"][c]["value_loss"] != one["curves"][-1]["value_loss"]  # it goes on
+    assert len(one.curves) == c and len(two.curves) == 2 * c
+    assert two.curves[c - 1] == one.curves[-1]  # every metric, every seed
+    assert two.curves[c]["value_loss"] != one.curves[-1]["value_loss"]  # it goes on
     read_at_budget(two, budget, budget.longer(2), cfg)  # what `limen eval --longer 2` reports
-    assert two["at_budget"] == {"checkpoint": c, "steps": one["steps_per_seed"],
-                                "per_seed": one["per_seed"], "fitness": one["fitness"]}
+    assert two.at_budget == {"checkpoint": c, "steps": one.steps_per_seed,
+                             "per_seed": one.per_seed, "fitness": one.fitness}
     for task in ("go1-push", "panda-track"):  # their budgets and PPO settings as shipped
         from limen.core.task import load_task
         t = load_task(task)

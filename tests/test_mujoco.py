@@ -171,12 +171,12 @@ def test_go1_training_export_and_native_rollout(go1, go1_step, tmp_path):
                                  chunks=2, seeds=2, eval_episodes=4, cascade_threshold=0.0)
     iface = Interface(go1.default_observation, go1.default_reward)
     r = evaluate_interface(go1, iface, budget, policy_dir=tmp_path / "pol")
-    assert r["ok"] and r["stage"] == "full", r.get("error")
-    assert len(r["per_seed"]) == 2 and 0.0 <= r["fitness"] <= 1.0
-    assert r["steps_per_seed"] == 256 and np.all(np.isfinite(r["curves"][-1]["value_loss"]))
-    drift = r["curves"][-1]["eval_error"]  # mean distance from the origin per episode, m
+    assert r.ok and r.stage == "full", r.error
+    assert len(r.per_seed) == 2 and 0.0 <= r.fitness <= 1.0
+    assert r.steps_per_seed == 256 and np.all(np.isfinite(r.curves[-1]["value_loss"]))
+    drift = r.curves[-1]["eval_error"]  # mean distance from the origin per episode, m
     assert len(drift) == 2 and all(0.0 < d < 5.0 for d in drift), drift
-    pol = load_policy(r["policy"])
+    pol = load_policy(r.policy)
     assert pol.obs_dim == 52 and pol.action_dim == 12 and pol.obs_mean.shape == (52,)
     assert pol.obs_var.min() > 0 and not np.allclose(pol.obs_var, 1.0)  # statistics were learned
     traj = rollout(go1, Interface.from_text(pol.interface_source), pol, seed=1)

@@ -138,9 +138,9 @@ def test_paper_preset_trains_a_gridworld_through_the_cli(tmp_path, easy, monkeyp
     seen = {}
     real = limen.training.evaluate.make_trainer
 
-    def spy(task, observe, reward, obs_dim, budget, cfg, *extra):
+    def spy(task, phi, reward, obs_dim, budget, cfg, *extra):
         seen.update(cfg=cfg, budget=budget)
-        return real(task, observe, reward, obs_dim, budget, cfg, *extra)
+        return real(task, phi, reward, obs_dim, budget, cfg, *extra)
     monkeypatch.setattr(limen.training.evaluate, "make_trainer", spy)
     f = tmp_path / "default.py"
     f.write_text(combine(Interface(easy.default_observation, easy.default_reward), "default"))
@@ -160,8 +160,8 @@ def test_paper_preset_trains_a_gridworld_through_the_cli(tmp_path, easy, monkeyp
     kept = limen.training.evaluate.evaluate_interface(
         easy, Interface(easy.default_observation, easy.default_reward), budget, cfg,
         policy_dir=tmp_path / "policy")
-    assert kept["ok"] and "policy" not in kept and not (tmp_path / "policy").exists()
-    assert any("cannot be exported" in n for n in kept["notes"])
+    assert kept.ok and kept.policy is None and not (tmp_path / "policy").exists()
+    assert any("cannot be exported" in n for n in kept.notes)
     assert main(["evolve", "--task", "gridworld-easy", "--ppo", "nope", "--out",
                  str(tmp_path / "run")]) == 2
     assert "no trainer preset 'nope'" in capsys.readouterr().out
@@ -184,9 +184,9 @@ def test_paper_preset_trains_go1_push():
     small = config_for(go1, **{**ppo, "hidden": (32, 32), "critic_hidden": (32, 32)})  # compile
     r = evaluate_interface(go1, Interface(go1.default_observation, go1.default_reward), budget,
                            small)
-    assert r["ok"] and r["stage"] == "full", r.get("error")
+    assert r.ok and r.stage == "full", r.error
     # Two rollouts of 16 envs x 8 steps per update: 256 steps an update, 2 updates.
-    assert r["steps_per_seed"] == 512 and len(r["curves"]) == 2
-    for c in r["curves"]:
+    assert r.steps_per_seed == 512 and len(r.curves) == 2
+    for c in r.curves:
         assert np.all(np.isfinite(c["value_loss"])) and np.all(np.isfinite(c["entropy"]))
         assert 0.0 <= c["eval_success"][0] <= 1.0  # a fraction of steps, not 0/1

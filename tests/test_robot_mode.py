@@ -24,6 +24,7 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
 from limen.core import sensors as S  # noqa: E402
+from limen.core.results import EvalResult  # noqa: E402
 from limen.mutators import MutationContext, make_mutator  # noqa: E402
 from limen.core.mode import Sensed, add_sensor_errors, robot_task  # noqa: E402
 from limen.safety.program import Interface, Rejected, run_checks, trace_interface  # noqa: E402
@@ -217,7 +218,7 @@ def test_the_critic_reads_the_privileged_state_and_the_exported_actor_does_not(t
     runner, _ = advance(runner)
     after = np.asarray(runner.params["critic"][0]["w"][0, 6:])
     assert not np.allclose(before, after)  # the privileged inputs shape the value
-    out = {"per_seed": [0.0]}
+    out = EvalResult(per_seed=[0.0])
     d = save_best_policy(tmp_path / "policy", task, Interface(task.default_observation,
                          task.default_reward), checked, runner, out, cfg)
     meta = json.loads((d / "policy.json").read_text())

@@ -21,6 +21,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from limen.core import stop
+from limen.core.results import EvalResult
 from limen.evolution.parallel import worker_envs
 from limen.training.evaluate import passes_cascade
 
@@ -111,8 +112,8 @@ def _chunk(evo, worker, batch: list, token: str, waiting: list) -> None:
     if not out.ok:  # the batch is gone with its worker: every genome in it is a failure
         for i, slot in enumerate(batch):
             if slot is not None:
-                _tell(evo, slot, {"ok": False, "stage": "sandbox", "error": out.error,
-                                  "trace": out.trace, "failure": out.kind})
+                _tell(evo, slot, EvalResult.failed("sandbox", out.error, out.kind,
+                                                   trace=out.trace))
                 batch[i] = None
         return
     r = out.value
@@ -134,7 +135,7 @@ def _chunk(evo, worker, batch: list, token: str, waiting: list) -> None:
                 batch[i] = None
                 continue
             if not started["ok"]:
-                _tell(evo, slot, started)
+                _tell(evo, slot, EvalResult.from_json(started))
                 batch[i] = None
                 continue
             slot.obs_dim = started["obs_dim"]
@@ -153,7 +154,7 @@ def _chunk(evo, worker, batch: list, token: str, waiting: list) -> None:
             batch[i] = None
 
 
-def _verdict(evo, slot: Slot, done: int, r: dict, size: int) -> dict | None:
+def _verdict(evo, slot: Slot, done: int, r: dict, size: int) -> EvalResult | None:
     """The genome's result once the cascade stopped it or the full budget is done."""
     budget = evo.s.budget_on(evo.task)
     m = slot.curves[-1]
@@ -164,15 +165,15 @@ def _verdict(evo, slot: Slot, done: int, r: dict, size: int) -> dict | None:
         return None
     notes = [f"trained as data in a batch of {size} genomes on the task's library trainer "
              "(limen/genomes/); `limen eval` re-trains its code file the ordinary way"]
-    return {"ok": True, "stage": "cascade" if failed_gate else "full", "error": None,
-            "obs_dim": slot.obs_dim, "reward_nodes": None, "fitness": float(np.mean(per_seed)),
-            "per_seed": per_seed, "curves": slot.curves, "notes": notes,
-            "passed_cascade": not failed_gate, "steps_per_seed": m["steps"],
-            "batched": {"slots": size},
-            "timings": {"build_s": slot.build_s, "compile_s": slot.compile_s,
-                        "run_s": slot.run_s}}
+    return EvalResult(ok=True, stage="cascade" if failed_gate else "full",
+                      obs_dim=slot.obs_dim, fitness=float(np.mean(per_seed)),
+                      per_seed=per_seed, curves=slot.curves, notes=notes,
+                      passed_cascade=not failed_gate, steps_per_seed=m["steps"],
+                      batched={"slots": size},
+                      timings={"build_s": slot.build_s, "compile_s": slot.compile_s,
+                               "run_s": slot.run_s})
 
 
-def _tell(evo, slot: Slot, result: dict) -> None:
-    result.setdefault("timings", {})["total_s"] = time.time() - slot.candidate.started
+def _tell(evo, slot: Slot, result: EvalResult) -> None:
+    result.time("total_s", time.time() - slot.candidate.started)
     evo.tell(slot.candidate, result, worker="batch")

@@ -31,6 +31,8 @@ import time
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Callable
 
+from limen.core.results import EvalResult
+
 if TYPE_CHECKING:
     from limen.evolution.evolve import Candidate
 
@@ -285,7 +287,8 @@ class DistributedEvolution:
             return True
         candidate = self.out.pop(job)
         # A sim reports how the candidate did, never what the candidate was.
-        result = {k: v for k, v in msg["result"].items() if k not in candidate.record}
+        result = EvalResult.from_json({k: v for k, v in msg["result"].items()
+                                       if k not in candidate.record})
         by = "evaluated_2x_by" if candidate.is_2x else "evaluated_by"
         candidate = self.evo.tell(candidate, result, **{by: msg["node"]})
         if not candidate.finished:  # the 2x training of a --fitness robust entrant

@@ -24,6 +24,7 @@ from dataclasses import asdict, dataclass, replace
 from limen.core import stop
 from limen.core.archive import Archive
 from limen.core.record import best_elite, is_elite, total_cost
+from limen.core.results import EvalResult
 from limen.core.settings import ROBUST_FACTOR, Settings
 from limen.core.store import RunStore
 from limen.core.task import load_task, worker_env
@@ -71,7 +72,7 @@ class Candidate:
     record: dict  # its candidates.jsonl line so far: id, iteration, parent, φ and R, note
     job: EvalJob | None  # what to run next; None: finished, ``record`` is stored
     started: float  # time.time() when it was asked for: the record's "seconds" count here
-    first: dict | None = None  # --fitness robust: the 1x result, while ``job`` is the 2x
+    first: EvalResult | None = None  # --fitness robust: the 1x result, while ``job`` is the 2x
 
     @property
     def finished(self) -> bool:
@@ -113,7 +114,7 @@ class Evolution:
         self.archive = Archive()
         self.records: list[dict] = []
         self.todo: list[int] = []  # iterations ``ask`` has still to give (``resume``)
-        self._kept_1x: dict[str, dict] = {}  # 1x results taken up from pending/ on resume
+        self._kept_1x: dict[str, EvalResult] = {}  # 1x results taken up from pending/ on resume
         self._seeds: tuple[str, list] | None = None  # --seed-from: its mode, best records
         if settings.seed_from and not store.exists():
             self.seeds()  # a bad --seed-from fails here, before anything runs
@@ -225,7 +226,7 @@ class Evolution:
         """The observe mode as a job argument: none in sim mode, as jobs were before it."""
         return {} if self.s.observe == "sim" else {"observe": self.s.observe}
 
-    def evaluate(self, candidate: Candidate, worker: Worker | None = None) -> dict:
+    def evaluate(self, candidate: Candidate, worker: Worker | None = None) -> EvalResult:
         """Run ``candidate.job`` in a sandboxed worker of this process (``worker``, else
         the run's own) and return the result for ``tell``; its progress comes as "stage"
         events. Safe off the calling thread: it neither parses (CPython's ast.parse is not
@@ -235,7 +236,7 @@ class Evolution:
         return run_job(worker or self.worker, candidate.job,
                        on_progress=lambda **m: self.emit("stage", id=cid, **m))
 
-    def tell(self, candidate: Candidate, result: dict, **about) -> Candidate:
+    def tell(self, candidate: Candidate, result: EvalResult, **about) -> Candidate:
         """Take the result of ``candidate.job`` (``run_job``'s, wherever it ran) and
         return the candidate: finished, its record stored (candidates.jsonl, archive,
         best_interface.py, a "done" event), or with a next job to run and tell (--fitness
@@ -246,8 +247,8 @@ class Evolution:
             self._robust_end(outcome, annotate(result))
         else:
             outcome = result
-        outcome.update(seconds=time.time() - candidate.started, **about)
-        if not candidate.is_2x and self.s.fitness == "robust" and outcome.get("ok"):
+        candidate.record.update(seconds=time.time() - candidate.started, **about)
+        if not candidate.is_2x and self.s.fitness == "robust" and outcome.ok:
             twice = self._robust_start(candidate.record, outcome)
             if twice is not None:
                 candidate.first, candidate.job = outcome, self._job_at(candidate.record, twice)
@@ -256,12 +257,13 @@ class Evolution:
         candidate.job = None
         return candidate
 
-    def finish(self, record: dict, result: dict) -> dict:
+    def finish(self, record: dict, result: EvalResult | None) -> dict:
         """Store ``record`` with ``result`` merged in: candidates.jsonl, the archive,
         best_interface.py if it is the best, a "done" event. ``tell`` ends here; call it
         only for a record whose result is final already (``limen ablate`` copies a trained
-        default into another run)."""
-        record.update(result)
+        default into another run: ``result`` None, the record holds it)."""
+        if result is not None:
+            record.update(result.to_json())
         if self.s.observe != "sim":
             record["observe"] = self.s.observe  # which mode evolved it: a sim φ is not deployable
         annotate(record)
@@ -311,14 +313,14 @@ class Evolution:
 
     # ---- one candidate
 
-    def prepare(self, record: dict) -> dict | None:
+    def prepare(self, record: dict) -> EvalResult | None:
         """The source checks that are safe here, then the code file; a rejection result,
         or None when the candidate should be sent to a worker (here or a sim node)."""
         interface = Interface(record["observation"], record["reward"])
         try:
             check_static(interface)
         except Rejected as e:
-            return {"ok": False, "stage": e.stage, "error": e.message, "failure": "rejected"}
+            return EvalResult.failed(e.stage, e.message, "rejected")
         self.store.write_code(record["id"], combine(interface, f"candidate {record['id']}"))
         return None
 
@@ -331,7 +333,7 @@ class Evolution:
                 "cells": [[i, j, e["fitness"]] for (i, j), e in a.cells.items()],
                 "seconds": 0.95 * self.s.seconds}
 
-    def _robust_start(self, record: dict, result: dict) -> dict | None:
+    def _robust_start(self, record: dict, result: EvalResult) -> dict | None:
         """--fitness robust, a 1x result in: the lower of the final success and the
         success of the same seeds trained at 2x the budget; that second run only for a
         full-budget candidate that would enter the archive (the others could not matter).
@@ -339,32 +341,32 @@ class Evolution:
         (``continued``): finish with it. Else, or if that stopped (out of time, or the job
         was stopped), the budget of a 2x training from the start, for an entrant; its 1x
         is kept in pending/ meanwhile. Run again on its own result, it returns the same."""
-        result.update(fitness_final=result["fitness"], fitness_2x=None)
-        went_on = result.pop("continued", None)
+        result.fitness_final, result.fitness_2x = result.fitness, None
+        went_on, result.continued = result.continued, None
         if went_on is not None and not went_on["ok"]:
-            result["notes"] = result.get("notes", []) + [
-                f"the 2x training in the same job stopped ({went_on['error']}); "
-                "it trains again from the start"]
+            result.note(f"the 2x training in the same job stopped ({went_on['error']}); "
+                        "it trains again from the start")
             went_on = None
         if went_on is not None:
-            result["timings"]["longer_s"] = went_on["timings"]["run_s"]
-            self._robust_end(result, annotate({**went_on,
-                                               "curves": result["curves"] + went_on["curves"]}))
-        elif result.get("stage") == "full" and self.archive.improves(result):
-            self.store.write_pending(record["id"], {"record": record, "trained": result})
+            result.time("longer_s", went_on["timings"]["run_s"])
+            second = EvalResult.from_json(went_on)
+            second.curves = result.curves + second.curves
+            self._robust_end(result, annotate(second))
+        elif result.stage == "full" and self.archive.improves(result.to_json()):
+            self.store.write_pending(record["id"], {"record": record,
+                                                    "trained": result.to_json()})
             return self.s.budget_on(self.task).longer(ROBUST_FACTOR)._asdict()
         return None
 
-    def _robust_end(self, result: dict, second: dict) -> None:
-        if not second.get("ok"):
-            result["notes"] = result.get("notes", []) + [
-                f"the 2x-budget run failed at {second.get('stage')}: {second.get('error')}"]
-            result["fitness"] = 0.0  # an interface that cannot train longer is not robust
+    def _robust_end(self, result: EvalResult, second: EvalResult) -> None:
+        if not second.ok:
+            result.note(f"the 2x-budget run failed at {second.stage}: {second.error}")
+            result.fitness = 0.0  # an interface that cannot train longer is not robust
             return
-        result.update(fitness_2x=second["fitness"], per_seed_2x=second["per_seed"],
-                      steps_2x=second["steps_per_seed"], hacking_2x=second.get("hacking"),
-                      curves_2x=second["curves"],
-                      fitness=min(result["fitness_final"], second["fitness"]))
+        result.fitness_2x, result.per_seed_2x = second.fitness, second.per_seed
+        result.steps_2x, result.hacking_2x = second.steps_per_seed, second.hacking
+        result.curves_2x = second.curves
+        result.fitness = min(result.fitness_final, second.fitness)
 
     def default_record(self) -> dict:
         return {"id": "c0000", "iteration": 0, "parent": None, "mutator": "default",
@@ -398,7 +400,7 @@ class Evolution:
         elif self.s.evolve == "obs":
             record["reward"] = self.task.default_reward
 
-    def _mutation_failed(self, record: dict, e: Exception) -> dict:
+    def _mutation_failed(self, record: dict, e: Exception) -> EvalResult:
         """Record the failure (with any transcript) and decide whether the run stops."""
         meta = dict(getattr(e, "meta", {}) or {})
         transcript = meta.pop("transcript", None)
@@ -412,17 +414,16 @@ class Evolution:
             self.stopped = (f"stopped after {self.streak} failed mutations in a row; "
                             f"the last: {e}")
         trace = "" if isinstance(e, MutationError) else traceback.format_exc()[-3000:]
-        return {"ok": False, "stage": "mutate", "failure": "mutator",
-                "error": f"{type(e).__name__}: {e}", "trace": trace}
+        return EvalResult.failed("mutate", f"{type(e).__name__}: {e}", "mutator", trace=trace)
 
-    def propose(self, iteration: int) -> tuple[dict, dict | None]:
+    def propose(self, iteration: int) -> tuple[dict, EvalResult | None]:
         """The candidate of one iteration, and a failure result if mutation failed
         (``ask`` goes on from here)."""
         cid = f"c{iteration:04d}"
         kept = self.store.pending(cid)
         if kept is not None:  # proposed (and maybe trained at 1x) before a stop
             if kept.get("trained"):
-                self._kept_1x[cid] = kept["trained"]
+                self._kept_1x[cid] = EvalResult.from_json(kept["trained"])
             self.emit("stage", id=cid, stage="taken up from pending/")
             return kept["record"], None
         if iteration == 0:
@@ -457,7 +458,7 @@ class Evolution:
             self._seeds = source_elites(self.s.seed_from, self.task.name, self.s.seed_n)
         return self._seeds
 
-    def _seeded(self, cid: str, iteration: int) -> tuple[dict, dict | None]:
+    def _seeded(self, cid: str, iteration: int) -> tuple[dict, EvalResult | None]:
         """Iteration ``iteration`` of a --seed-from run: that run's ``iteration``-th best
         candidate, carried into this run's observe mode (limen/mutators/port.py)."""
         from limen.mutators.port import port

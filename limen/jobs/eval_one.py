@@ -9,6 +9,7 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from limen.core.results import EvalResult
 from limen.core.task import load_task, worker_env
 from limen.jobs.evaluate import EVALUATE, EvalJob
 from limen.safety.program import Interface
@@ -54,6 +55,13 @@ class EvalPlan:
     budget_1x: object | None  # --longer: the budget it is read back at
     request: EvalRequest
 
+    def describe_rounding(self) -> list[str]:
+        """The budget as it trains, where chunk rounding changes it (training/plan.py)."""
+        from limen.training.config import config_for
+        from limen.training.plan import rounding
+
+        return rounding(self.budget, config_for(self.task, **self.job.ppo).rollouts_per_update)
+
     def describe_longer(self) -> str | None:
         r = self.request
         if r.longer is None:
@@ -88,7 +96,7 @@ def plan_eval(r: EvalRequest) -> EvalPlan:
     return EvalPlan(task, job, budget, budget_1x, r)
 
 
-def evaluate_one(plan: EvalPlan, on_progress=None) -> dict:
+def evaluate_one(plan: EvalPlan, on_progress=None) -> EvalResult:
     """Train and score the plan's job; the result, hacking annotated, with ``transfer``
     and ``at_budget`` where asked. SandboxFailure when the worker gives no result."""
     from limen.training.hacking import annotate
@@ -96,13 +104,12 @@ def evaluate_one(plan: EvalPlan, on_progress=None) -> dict:
     r = plan.request
     result = _in_worker(plan, on_progress) if r.sandbox else _here(plan, on_progress)
     annotate(result)
-    moved = result.get("transfer")
+    moved = result.transfer
     if r.policy and moved and "success" in moved:  # kept with the bundle, as limen transfer does
         from limen.jobs.transfer import keep
 
-        keep(r.policy, moved, plan.task.name,
-             max(result["per_seed"]) if result.get("per_seed") else None)
-    if plan.budget_1x is not None and result["ok"]:
+        keep(r.policy, moved, plan.task.name, max(result.per_seed) if result.per_seed else None)
+    if plan.budget_1x is not None and result.ok:
         from limen.training.config import config_for
         from limen.training.evaluate import read_at_budget
 
@@ -110,7 +117,7 @@ def evaluate_one(plan: EvalPlan, on_progress=None) -> dict:
     return result
 
 
-def _in_worker(plan: EvalPlan, on_progress) -> dict:
+def _in_worker(plan: EvalPlan, on_progress) -> EvalResult:
     r, job = plan.request, plan.job
     with Worker(Limits(r.seconds, r.memory_mb), env=worker_env(plan.task)) as w:
         out = w.run(EVALUATE, job.to_json(), on_progress=on_progress)
@@ -122,10 +129,10 @@ def _in_worker(plan: EvalPlan, on_progress) -> dict:
                 "ok": False, "error": moved.error}
     if not out.ok:
         raise SandboxFailure(out.kind, out.error)
-    return out.value
+    return EvalResult.from_json(out.value)
 
 
-def _here(plan: EvalPlan, on_progress) -> dict:
+def _here(plan: EvalPlan, on_progress) -> EvalResult:
     """``--no-sandbox``: trained in this process (the candidate is still traced behind the
     wall, limen/safety/graphs.py)."""
     from limen.training.config import config_for
@@ -137,10 +144,9 @@ def _here(plan: EvalPlan, on_progress) -> dict:
                                 config_for(plan.task, **job.ppo), seed=job.seed,
                                 policy_dir=job.policy_dir, progress=on_progress,
                                 checkpoint_dir=job.checkpoint_dir)
-    if r.transfer is not None and result.get("policy"):
+    if r.transfer is not None and result.policy:
         from limen.jobs.transfer import transfer
         from limen.training.policy import load_policy
 
-        result["transfer"] = transfer(plan.task, interface, load_policy(result["policy"]),
-                                      r.transfer)
+        result.transfer = transfer(plan.task, interface, load_policy(result.policy), r.transfer)
     return result

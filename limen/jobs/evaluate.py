@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, fields, replace
 
 from limen.core.archive import Archive
+from limen.core.results import EvalResult
 from limen.core.task import load_task
 from limen.safety.program import Interface
 from limen.safety.sandbox import Limits, Worker
@@ -31,7 +32,15 @@ class EvalJob:
     longer: dict | None = None  # --fitness robust: go on to 2x in the same job (_go_on)
 
     def to_json(self) -> dict:
-        return asdict(self)
+        """The job's arguments as a worker or a sim node gets them: unset options left
+        out (the worker's defaults), and sim mode unnamed, as jobs were before modes."""
+        out = asdict(self)
+        for name in ("policy_dir", "checkpoint_dir", "longer"):
+            if out[name] is None:
+                del out[name]
+        if out["observe"] == "sim":
+            del out["observe"]
+        return out
 
     @classmethod
     def from_json(cls, data: dict) -> "EvalJob":
@@ -47,7 +56,8 @@ class EvalJob:
 def evaluate_job(task: str, observation: str, reward: str, budget: dict, ppo: dict, seed: int,
                  progress=None, policy_dir: str | None = None, longer: dict | None = None,
                  observe: str = "sim", checkpoint_dir: str | None = None) -> dict:
-    """What the sandboxed worker runs for one candidate. ``longer`` (--fitness robust):
+    """What the sandboxed worker runs for one candidate: its EvalResult as JSON (what
+    the worker protocol carries; :func:`run_job` reads it back). ``longer`` (--fitness robust):
     ``factor``, the archive as plain data and ``seconds`` (``Evolution.job``); ``observe``
     the run's observe mode (limen/core/mode.py); ``checkpoint_dir`` where its training
     is saved chunk by chunk, and taken up from after a stop (pending/<id>.train/)."""
@@ -63,7 +73,7 @@ def evaluate_job(task: str, observation: str, reward: str, budget: dict, ppo: di
     return evaluate_interface(t, Interface(observation, reward), b, cfg, seed=seed,
                               progress=progress, policy_dir=policy_dir,
                               go_on=longer and _go_on(b, cfg, **longer),
-                              checkpoint_dir=checkpoint_dir)
+                              checkpoint_dir=checkpoint_dir).to_json()
 
 
 def _go_on(budget, cfg, factor: float, obs_edges: list, reward_edges: list, cells: list,
@@ -78,12 +88,14 @@ def _go_on(budget, cfg, factor: float, obs_edges: list, reward_edges: list, cell
         return None
     archive = Archive(obs_edges, reward_edges)
     archive.cells = {(i, j): {"fitness": f} for i, j, f in cells}
-    return plan(budget.longer(factor), cfg.rollouts_per_update)[0] - c, archive.improves, seconds
+    more = plan(budget.longer(factor), cfg.rollouts_per_update)[0] - c
+    return more, lambda result: archive.improves(result.to_json()), seconds
 
 
 def run_job(worker: Worker, job: EvalJob, limits: Limits | None = None,
-            on_progress=None) -> dict:
-    """``job`` in the sandboxed ``worker``: its result, or a sandbox failure record. A job stopped while it went on to 2x keeps the 1x it told before
+            on_progress=None) -> EvalResult:
+    """``job`` in the sandboxed ``worker``: its result, or a sandbox failure. A job
+    stopped while it went on to 2x keeps the 1x it told before
     (``progress(stage="trained")``), with a failed ``continued``."""
     trained = {}
 
@@ -95,10 +107,11 @@ def run_job(worker: Worker, job: EvalJob, limits: Limits | None = None,
 
     out = worker.run(EVALUATE, job.to_json(), on_progress=heard, limits=limits)
     if not out.ok and trained:
-        return {**trained, "continued": {"ok": False, "error": out.error}}
-    result = out.value if out.ok else {
-        "ok": False, "stage": "sandbox", "error": out.error, "trace": out.trace,
-        "failure": out.kind, "timings": {"total_s": out.seconds}}
-    if out.warmup_s is not None and isinstance(result.get("timings"), dict):
-        result["timings"]["warmup_s"] = out.warmup_s  # a fresh worker's, not the candidate's
+        kept = EvalResult.from_json(trained)
+        kept.continued = {"ok": False, "error": out.error}
+        return kept
+    result = EvalResult.from_json(out.value) if out.ok else EvalResult.failed(
+        "sandbox", out.error, out.kind, trace=out.trace, timings={"total_s": out.seconds})
+    if out.warmup_s is not None and isinstance(result.timings, dict):
+        result.time("warmup_s", out.warmup_s)  # a fresh worker's, not the candidate's
     return result

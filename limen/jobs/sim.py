@@ -21,7 +21,7 @@ def _limits(payload: dict) -> Limits:
 def evaluate(payload: dict, worker: Worker) -> dict:
     """``limen.jobs.evaluate:evaluate_job`` in the sandbox, exactly as ``Evolution`` runs it
     (with ``longer``, --fitness robust's archive, where the driver sent one)."""
-    return run_job(worker, EvalJob.from_json(payload).elsewhere(), _limits(payload))
+    return run_job(worker, EvalJob.from_json(payload).elsewhere(), _limits(payload)).to_json()
 
 
 def rollout_job(task: str, observation: str, reward: str, budget: dict, ppo: dict, seed: int,

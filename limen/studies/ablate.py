@@ -100,7 +100,7 @@ class Ablation:
             if first is not None:
                 copy = {**first, "copied_from": f"{other}/{first['id']}", "seconds": 0.0}
                 evo.prepare(copy)  # its code file, as for a trained candidate
-                evo.finish(copy, {})
+                evo.finish(copy, None)
                 return
 
     def retrain_budget(self) -> dict:
@@ -127,8 +127,9 @@ class Ablation:
                       checkpoint_dir=None)
         trainer = worker or evo.new_worker()
         try:
-            result = run_job(trainer, job,
-                             on_progress=lambda **m: evo.emit("stage", id=best["id"], **m))
+            result = run_job(trainer, job,  # kept as JSON in retrain/<config>.json
+                             on_progress=lambda **m: evo.emit("stage", id=best["id"], **m)
+                             ).to_json()
         finally:
             trainer.close()
         out = {"config": config, "best_id": best["id"], "run_best": best["fitness"],

@@ -12,6 +12,8 @@ candidate never had the time to peak.
 
 from __future__ import annotations
 
+from limen.core.results import EvalResult
+
 DROP = 0.3
 RISE = 0.05
 _EPS = 1e-9  # success values are fractions of episodes: compare with a little slack
@@ -63,8 +65,13 @@ def hacking_check(curves: list[dict], drop: float = DROP) -> dict:
             "seeds": seeds}
 
 
-def annotate(record: dict) -> dict:
-    """Store the check in a full-budget record (``record["hacking"]``); returns it."""
+def annotate(record):
+    """Store the check in a full-budget result (an EvalResult's ``hacking``) or record
+    (a candidates.jsonl line's ``"hacking"``); returns it."""
+    if isinstance(record, EvalResult):
+        if record.ok and record.stage == "full" and record.curves:
+            record.hacking = hacking_check(record.curves)
+        return record
     if record.get("ok") and record.get("stage") == "full" and record.get("curves"):
         record["hacking"] = hacking_check(record["curves"])
     return record
