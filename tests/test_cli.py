@@ -5,6 +5,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from conftest import TINY
 
 BAD = "import os\ndef get_observation(state):\n    return 1\ndef compute_reward(s, a, n):\n    return 0.0\n"
@@ -110,3 +112,46 @@ def test_evolve_says_what_is_wrong_with_a_resumed_runs_settings(tmp_path):
     assert r.returncode == 2
     assert "error: unknown evolve mode 'both': joint, reward or obs" in r.stdout + r.stderr
     assert not (run / "candidates.jsonl").exists()
+
+
+def test_the_evolve_flags_cover_every_setting_and_ablate_shares_them():
+    """Settings is mapped to flags once (limen/cli/common.py: a field's own flag, or a
+    SHAPED one); a field added to Settings without a flag, or a flag renamed away from its
+    field, fails here rather than going silently unset."""
+    from dataclasses import fields
+
+    from limen.cli import parser
+    from limen.cli.common import NOT_FLAGS, SHAPED
+    from limen.core.settings import Settings
+
+    sub = next(a for a in parser()._actions if a.dest == "cmd")
+    dests = {name: {a.dest for a in p._actions} for name, p in sub.choices.items()}
+    names = {f.name for f in fields(Settings)}
+    plain = names - set(SHAPED) - set(NOT_FLAGS)
+    assert plain - dests["evolve"] == set()
+    assert set(SHAPED) | set(NOT_FLAGS) <= names  # no stale entry
+    # ablate takes the run flags by the same names (the rest keep Settings' defaults)
+    shared = {"task", "seed", "seconds", "memory_mb", "workers", "workers_per_device",
+              "fitness", "max_cost", "mutator", "iterations", "prompts", "prices"}
+    assert shared <= dests["ablate"] & plain
+
+
+def test_settings_resume_is_one_rule(tmp_path):
+    from limen.core.settings import Settings
+    from limen.core.store import RunStore
+
+    store = RunStore(tmp_path / "run")
+    first = Settings(task="gridworld-easy", iterations=3, workers=1, observe="sim",
+                     ppo={"preset": "paper", "network": "gru"})
+    store.create({**first.__dict__, "created": "then"})
+    again = Settings.resume(store, {"iterations": 9, "workers": 2, "seed": 5, "batch": None})
+    assert (again.iterations, again.workers, again.seed) == (9, 2, 0)  # a seed is the run's
+    assert Settings.resume(store, {"ppo": {"preset": "paper"}}).ppo == first.ppo
+    with pytest.raises(ValueError, match="keeps the trainer it started with \\(paper\\)"):
+        Settings.resume(store, {"ppo": {}})
+    with pytest.raises(ValueError, match="keeps its mode \\(sim\\)"):
+        Settings.resume(store, {"observe": "robot"})
+    robust = RunStore(tmp_path / "robust")  # a change on resume is checked as a new run's
+    robust.create({**Settings(fitness="robust").__dict__, "created": "then"})
+    with pytest.raises(ValueError, match="--batch trains each genome once"):
+        Settings.resume(robust, {"batch": 4})

@@ -13,9 +13,10 @@ from limen.cli.common import (add_budget_flags, add_observe_flag, add_ppo_flag,
 def add_parsers(sub) -> None:
     v = sub.add_parser("eval", help="train and score one interface")
     v.add_argument("--task", required=True)
-    v.add_argument("--interface", required=True, type=existing("interface file"),
+    v.add_argument("--interface", required=True, type=_interface_arg,
                    help=".py defining get_observation and compute_reward (or only the former "
-                        "with --reward)")
+                        "with --reward); 'default' or 'robot-default': the task's own "
+                        "(limen export writes it as a file)")
     v.add_argument("--reward", default=None, type=existing("reward file"),
                    help="separate .py defining compute_reward")
     v.add_argument("--seed", type=int, default=0)
@@ -55,6 +56,12 @@ def add_parsers(sub) -> None:
     t.set_defaults(fn=cmd_transfer)
 
 
+def _interface_arg(value: str) -> str:
+    from limen.task_tools.export import DEFAULTS
+
+    return value if value in DEFAULTS else existing("interface file")(value)
+
+
 def print_chunks(**event) -> None:
     """A line per finished chunk, flushed: a long or killed eval shows its curve so far
     (with --json, sys.stdout is stderr here)."""
@@ -68,12 +75,19 @@ def eval_request(args):
     from limen.jobs.eval_one import EvalRequest
     from limen.training.config import trainer_preset
 
+    from limen.task_tools.export import DEFAULTS, default_text
+
     ppo, preset_budget = trainer_preset(args.task, args.ppo)
-    text = Path(args.interface).read_text()
+    observe = args.observe or DEFAULTS.get(args.interface, "sim")
+    if args.interface in DEFAULTS and DEFAULTS[args.interface] != observe:
+        raise ValueError(f"--interface {args.interface} is the {DEFAULTS[args.interface]}-mode "
+                         f"default: it cannot train with --observe {observe}")
+    text = (default_text(args.task, observe) if args.interface in DEFAULTS
+            else Path(args.interface).read_text())
     return EvalRequest(
         args.task, text, Path(args.reward).read_text() if args.reward else text,
         budget={**preset_budget, **budget_overrides(args)}, ppo=ppo, seed=args.seed,
-        observe=args.observe or "sim", policy=args.policy, checkpoint=args.checkpoint,
+        observe=observe, policy=args.policy, checkpoint=args.checkpoint,
         longer=args.longer, transfer=args.transfer, sandbox=not args.no_sandbox,
         seconds=args.seconds, memory_mb=args.memory_mb)
 
@@ -87,46 +101,48 @@ def cmd_eval(args) -> int:
         plan = plan_eval(eval_request(args))
     except ValueError as e:
         return error(str(e))
-    if note := plan.describe_longer():
-        print(note, flush=True)  # with --json, sys.stdout is stderr here (main)
+    for note in [*plan.describe_rounding(), plan.describe_longer()]:
+        if note:
+            print(f"note: {note}", flush=True)  # with --json, sys.stdout is stderr here
     try:
         result = evaluate_one(plan, on_progress=print_chunks)
     except SandboxFailure as e:
         return error(str(e), 3)
     if args.json:
-        print(json.dumps(result), file=args.json_out, flush=True)
-    if not result["ok"]:
-        rejected = result.get("failure") == "rejected"
+        print(json.dumps(result.to_json()), file=args.json_out, flush=True)
+    if not result.ok:
+        rejected = result.failure == "rejected"
         what = "rejected" if rejected else "training failed"
-        return error(f"interface {what} at stage '{result['stage']}': {result['error']}",
+        return error(f"interface {what} at stage '{result.stage}': {result.error}",
                      2 if rejected else 3)
     if not args.json:
         print_eval(plan.task, result)
     return 0
 
 
-def print_eval(task, result: dict) -> None:
+def print_eval(task, result) -> None:
+    """An EvalResult for people: success per seed, stage, sizes, times, notes, warnings."""
     from limen.jobs import transfer
     from limen.training.hacking import describe
 
-    seeds = ", ".join(f"{s:.3f}" for s in result["per_seed"])
-    t = result["timings"]
-    print(f"{task.name}: success {result['fitness']:.3f} (per seed {seeds}) after "
-          f"{result['steps_per_seed']} steps per seed, stage {result['stage']}; "
-          f"obs dim {result['obs_dim']}, reward nodes {result['reward_nodes']}; "
+    seeds = ", ".join(f"{s:.3f}" for s in result.per_seed)
+    t = result.timings or {}
+    print(f"{task.name}: success {result.fitness:.3f} (per seed {seeds}) after "
+          f"{result.steps_per_seed} steps per seed, stage {result.stage}; "
+          f"obs dim {result.obs_dim}, reward nodes {result.reward_nodes}; "
           f"compile {t.get('compile_s', 0):.1f}s, run {t.get('run_s', 0):.1f}s")
-    for note in result["notes"]:
+    for note in result.notes or []:
         print(f"note: {note}")
-    if result.get("policy"):
-        print(f"policy of the best seed saved to {result['policy']} (interface.py, "
+    if result.policy:
+        print(f"policy of the best seed saved to {result.policy} (interface.py, "
               "policy.npz, policy.json: the bundle the phi node's policy parameter takes)")
-    if hacked := describe(result.get("hacking")):
+    if hacked := describe(result.hacking):
         print(f"warning: possible reward hacking: {hacked}")
-    if moved := result.get("transfer"):
-        best = max(result["per_seed"]) if result["per_seed"] else None
+    if moved := result.transfer:
+        best = max(result.per_seed) if result.per_seed else None
         print(transfer.describe(moved, best) if "success" in moved else
               f"error: the transfer rollouts failed: {moved.get('error')}")
-    if at := result.get("at_budget"):
+    if at := result.at_budget:
         seeds = ", ".join(f"{s:.3f}" for s in at["per_seed"])
         print(f"at the budget ({at['steps']:,} steps per seed, checkpoint "
               f"{at['checkpoint']}, the same seeds): success {at['fitness']:.3f} "

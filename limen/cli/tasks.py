@@ -1,5 +1,6 @@
-"""``limen tasks [TASK]``, ``limen check-task TASK`` and ``limen new-task NAME``: the commands
-for the tasks themselves, by name or as a .py file, apart from the ones that run evolutions."""
+"""``limen tasks [TASK]``, ``limen check-task TASK``, ``limen new-task NAME`` and ``limen
+export TASK``: the commands for the tasks themselves, by name or as a .py file, apart from
+the ones that run evolutions."""
 
 from __future__ import annotations
 
@@ -26,6 +27,32 @@ def add_parsers(sub) -> None:
     n.add_argument("--out", default=None, metavar="PATH",
                    help="where to write it (default: ./NAME.py, with - as _)")
     n.set_defaults(fn=cmd_new_task)
+    x = sub.add_parser("export", help="write a task's default interface as a standalone file "
+                                      "(to read, edit, or evolve from)")
+    x.add_argument("task", metavar="FILE_OR_NAME", help="a task name or a path to a task file")
+    x.add_argument("--observe", default="sim", choices=("sim", "robot"),
+                   help="robot: the default φ over the task's sensors only")
+    x.add_argument("--out", default=None, metavar="FILE", help="default: print it")
+    x.set_defaults(fn=cmd_export)
+
+
+def cmd_export(args) -> int:
+    from pathlib import Path
+
+    from limen.task_tools.export import default_text
+
+    try:
+        text = default_text(args.task, args.observe)
+    except (ValueError, ImportError) as e:  # no such task; robot mode on a task without sensors
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    if args.out is None:
+        print(text, end="")
+        return 0
+    Path(args.out).write_text(text)
+    print(f"wrote {args.out}\nscore it: limen eval --task {args.task} --interface {args.out}"
+          + (" --observe robot" if args.observe == "robot" else ""), file=sys.stderr)
+    return 0
 
 
 def cmd_new_task(args) -> int:
@@ -127,11 +154,39 @@ def _task_lines(t) -> list[str]:
         f"  {_budget_line(b)}",
         f"          {b.num_envs} envs x {b.num_steps} steps per update, {b.eval_episodes} eval "
         f"episodes, {b.chunks} chunks",
+        *[f"          note: {n}" for n in _rounding(t)],
         f"  trainer: {_ppo_line(t)}; presets: {', '.join(sorted(t.presets)) or 'none'}",
         f"  offline hints: {_hints_line(t)}",
         f"  workers per GPU {t.workers_per_device}; XLA flags: {t.xla_flags or 'none'}",
         f"  constants for programs: {', '.join(sorted(t.constants)) or 'none'}",
+        *_sensor_lines(t),
     ]
+
+
+def _sensor_lines(t) -> list[str]:
+    """Robot mode, where the task has it: each sensor, its error model and message."""
+    sensors = getattr(t, "sensors", None)
+    if not sensors:
+        return ["  robot mode: none (the task defines no sensors)"]
+    carried = {sensor: f"{msg} ({ros_type} .{key})"
+               for msg, (ros_type, fields) in (getattr(t, "sensor_messages", None) or {}).items()
+               for key, sensor in fields.items()}
+    lines = [f"  robot mode (--observe robot): φ reads {len(sensors)} sensors, as state.sensors"]
+    for name, s in sensors.items():
+        where = carried.get(name, "no message: the robot-side node supplies it")
+        lines.append(f"    {name} {tuple(s.shape)}: {s.model()}; {where}"
+                     + (f" - {s.doc}" if s.doc else ""))
+    return lines
+
+
+def _rounding(t) -> list[str]:
+    from limen.training.config import config_for
+    from limen.training.plan import rounding
+
+    try:
+        return rounding(t.budget, config_for(t).rollouts_per_update)
+    except ValueError:  # a bad PPO override: check-task names it
+        return []
 
 
 def _ppo_line(t) -> str:
