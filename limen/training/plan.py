@@ -29,6 +29,26 @@ def plan(budget: Budget, rollouts: int = 1) -> Plan:
     return Plan(chunks, updates_per_chunk, min(max(cascade, 1), chunks))
 
 
+def rounding(budget: Budget, rollouts: int = 1) -> list[str]:
+    """What the budget's step counts become once split into whole chunks of whole PPO
+    updates, said where it differs ("--full-steps 20,000 trains 20,480 ..."): the numbers
+    a run prints and records are these, not the ones asked for."""
+    c = plan(budget, rollouts)
+    per_update = budget.num_envs * budget.num_steps * rollouts
+    chunk = c.updates_per_chunk * per_update
+    how = (f"{{}} chunk(s) of {chunk:,} steps ({c.updates_per_chunk} update(s) of "
+           f"{budget.num_envs} envs x {budget.num_steps} steps"
+           + (f" x {rollouts} rollouts" if rollouts > 1 else "") + ")")
+    said = []
+    if c.chunks * chunk != budget.full_steps:
+        said.append(f"--full-steps {budget.full_steps:,} trains {c.chunks * chunk:,} steps "
+                    f"per seed: " + how.format(c.chunks))
+    if c.cascade_chunks < c.chunks and c.cascade_chunks * chunk != budget.cascade_steps:
+        said.append(f"--cascade-steps {budget.cascade_steps:,} gates at "
+                    f"{c.cascade_chunks * chunk:,} steps: " + how.format(c.cascade_chunks))
+    return said
+
+
 def prefix_checkpoint(shorter: Budget, longer: Budget, cfg: PPOConfig) -> int | None:
     """The checkpoint (chunks done) at which a ``longer`` training on the same seeds has
     done exactly the whole ``shorter`` one, or None. It needs a learning rate that does not
