@@ -130,3 +130,36 @@ def test_a_mujoco_task_passes(capsys):
     assert "features          ok" in out and "terms             ok" in out
     assert "obs matches the default interface; reward matches" in out
     assert "= PPO discount" in out
+
+
+def test_the_success_path_catches_a_success_test_that_never_fires(tmp_path):
+    """The MuJoCo template gives success_states: its success path passes. The same file
+    with the success test inverted fails at the success path; without success_states, a
+    success that never fired on the sampled steps is said."""
+    pytest.importorskip("mujoco")
+    from limen.task_tools.new_task import write_task
+
+    right = write_task("arm-reach", "mujoco", None, str(tmp_path / "right.py"))
+    text = right.read_text()
+    inverted = text.replace("step_success=lambda metric_sum, length, last: last[1] >= 1",
+                            "step_success=lambda metric_sum, length, last: last[1] < 0")
+    assert inverted != text
+    (tmp_path / "inverted.py").write_text(inverted)
+    unreachable = inverted.replace(
+        "    return dataclasses.replace(task, success_states=success_states(task.reset))",
+        "    return task")
+    (tmp_path / "unreachable.py").write_text(unreachable)
+
+    def path_finding(name):
+        report = check_task(str(tmp_path / name))
+        found = [f for f in report.of("success") if f.name == "success path"]
+        return report, found
+
+    report, found = path_finding("right.py")
+    assert report.passed and [f.status for f in found] == ["ok", "ok"]
+    assert "success holds one step from each of 8" in found[0].detail
+    report, found = path_finding("inverted.py")
+    assert not report.passed and found[0].status == "fail"
+    assert "success held after 0 of 8 steps" in found[0].detail
+    report, found = path_finding("unreachable.py")
+    assert found[0].status == "note" and "never fired" in found[0].detail

@@ -35,7 +35,8 @@ from .mujoco_hooks import Hooks
 from .mujoco_mjx import reset_and_step, with_data_fields
 from .mujoco_native import NativeTwin
 from .mujoco_score import RawScore
-from .mujoco_state import Data, State, flatten_raw, sensor_slices, state_from_raw, yaw
+from .mujoco_state import (Data, State, flatten_raw, sensor_slices, state_from_raw,  # noqa: F401
+                           with_data, yaw)
 from limen.core.sensors import Sensor  # noqa: F401 (task files import it from here too)
 
 # What a task file reaches through ``from limen.authoring import mujoco as mj``.

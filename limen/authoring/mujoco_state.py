@@ -36,6 +36,13 @@ def data_view(d) -> Data:
     return Data(d.qpos, d.qvel, d.ctrl, d.actuator_force)
 
 
+def with_data(state: State, **fields) -> State:
+    """``state`` with MJX data fields replaced (``qpos=..., qvel=...``), the view φ and R
+    read following: a state built by hand, as a task's ``success_states`` builds one."""
+    d = state.sim["data"].replace(**fields)
+    return State(data_view(d), state.info, {**state.sim, "data": d})
+
+
 def sensor_slices(model, names) -> dict[str, slice]:
     """Where each named sensor's values sit in ``sensordata``."""
     out = {}

@@ -129,6 +129,9 @@ class Task:
     # How a robot driver publishes those sensors: message name -> (ROS type, {message field:
     # sensor}) (limen/rosio/sensor_msgs.py); sensors in no message the robot-side node knows.
     sensor_messages: dict | None = None
+    # ``success_states(key) -> (state, action)``: a state from which ``action`` succeeds
+    # within one step, where check-task checks the success path (task_tools/check_success.py).
+    success_states: Callable | None = None
     # Set by robot_task, never by a task file: "robot" where φ reads only the sensors,
     # ``sense(state)`` what φ then receives, and the critic's extra input (the sim default φ).
     observe: str = "sim"

@@ -4,7 +4,8 @@ It loads the task, samples real states as every sandboxed worker does
 (``limen.training.evaluate.sample_transitions``), runs the default φ and R through the
 checks every candidate gets (``limen.safety.program``), renders and checks every feature
 and reward term of the offline hints on those states (``check_hints``), and calls the
-success contract as the trainers do (``check_contract``). A broken hint or contract is a
+success contract as the trainers do (``check_contract``) and on the success path
+(``check_success``). A broken hint or contract is a
 finding in the returned :class:`TaskReport`, never an exception: only a task that cannot
 be loaded at all raises (:class:`TaskLoadError`).
 """
@@ -17,6 +18,7 @@ from limen.task_tools.check_contract import check_contract
 from limen.task_tools.check_hints import check_hints
 from limen.task_tools.check_programs import checked
 from limen.task_tools.check_report import TaskReport, format_report
+from limen.task_tools.check_success import check_success_path
 from limen.safety.program import Interface
 
 # What a task object must have before anything can be checked (limen.core.task.Task).
@@ -52,6 +54,7 @@ def check_task(name: str) -> TaskReport:
     default = check_default(report, task, transitions)
     check_hints(report, task, transitions, default)
     check_contract(report, task, transitions)
+    check_success_path(report, task, transitions)
     check_robot(report, task, transitions)
     report.seconds = time.perf_counter() - t0
     return report

@@ -32,10 +32,23 @@ def render(name: str, kind: str, model: str | None = None) -> str:
         path = Path(model).resolve()
         if not path.is_file():
             raise ValueError(f"model file not found: {model}")
-        return templates.MUJOCO.format(name=name, model=repr(str(path)),
+        return templates.MUJOCO.format(name=name, model=model_expression(path),
                                        model_doc=f"the model {path.name}")
     return templates.MUJOCO.format(name=name, model="None",
                                    model_doc="the inline example model (a puck on a table)")
+
+
+def model_expression(path: Path) -> str:
+    """The template's MODEL: a scene from the installed MuJoCo Playground through its
+    folder, as the shipped tasks name theirs, so the file runs where the package is
+    installed elsewhere (another venv, another machine); any other file by its path."""
+    from limen.authoring.mujoco import playground_dir
+
+    try:
+        inside = path.relative_to(playground_dir().resolve())
+    except (ValueError, OSError, ImportError):  # elsewhere, or the package is missing
+        return repr(str(path))
+    return f"mj.playground_dir() / {inside.as_posix()!r}"
 
 
 def write_task(name: str, kind: str, model: str | None = None,

@@ -7,7 +7,7 @@ GRIDWORLD = '''\
 """{name}: pick up the red ball in one 9x9 room; a blue pyramid is a distractor.
 
 Written by `limen new-task`; change what the task is and keep the shape. Check it before
-a run, then evolve it (README, "Your own task", walks through every part):
+a run, then evolve it (docs/tasks.md, "Your own task", walks through every part):
 
     limen check-task THIS_FILE
     limen evolve --task THIS_FILE --iterations 10 --out runs/{name}
@@ -58,6 +58,7 @@ readings and the metric), how an action becomes ctrl, what is random at reset. T
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import jax
@@ -179,6 +180,58 @@ def compute_reward(state, action, next_state):
 \'\'\'
 
 
+# Robot mode (--observe robot): φ reads only what the robot senses, as state.sensors;
+# the reward and the success rule still read everything. Each sensor: its shape, how the
+# simulator computes its true value (a hook, on numpy or jax.numpy alike), its noise (a
+# std, drawn per step; limen/core/sensors.py: a bias per episode, a drift).
+def sensors(nq, nu) -> dict:
+    return {{
+        "joint_pos": mj.Sensor((nq,), lambda s, xp: s.data.qpos, noise=0.001,
+                               doc="joint encoders (rad or m)"),
+        "joint_vel": mj.Sensor((nq,), lambda s, xp: s.data.qvel, noise=0.01,
+                               doc="their velocities"),
+        "target": mj.Sensor((nq,), lambda s, xp: s.info["target_qpos"],
+                            doc="the commanded pose (exact: we send it)"),
+        # no message carries this one: the robot-side node knows what it sent, so it has
+        # the action's shape
+        "last_act": mj.Sensor((nu,), lambda s, xp: s.data.ctrl, doc="the commands sent"),
+    }}
+
+
+# How the robot's driver publishes those sensors: message -> (ROS type, {{field: sensor}}),
+# one message field to one sensor (limen/rosio/sensor_msgs.py lists the types and fields).
+SENSOR_MESSAGES = {{
+    "joint_states": ("sensor_msgs/JointState", {{"position": "joint_pos", "velocity": "joint_vel"}}),
+    "target_joint_states": ("sensor_msgs/JointState", {{"position": "target"}}),
+}}
+
+# Robot mode's default φ: over the sensors only.
+ROBOT_OBSERVATION = \'\'\'\\
+import jax.numpy as jnp
+
+
+def get_observation(state):
+    s = state.sensors
+    return jnp.concatenate([s["joint_pos"], s["joint_vel"], s["target"]])
+\'\'\'
+
+
+def robot_hints(nq) -> dict:
+    """The offline mutator's features over the sensors (besides each sensor as it reads),
+    its robot-mode default genome, and how each sim-mode feature reads on the robot
+    (``--seed-from`` a sim-mode run carries its genomes over by this table; None: no
+    sensor gives it)."""
+    err = '(state.sensors["target"] - state.sensors["joint_pos"])'
+    return {{
+        "robot_features": {{"error": (nq, err),
+                            "dist": (1, f"jnp.linalg.norm({{err}}) / SUCCESS_DIST")}},
+        "robot_default": ["joint_pos", "joint_vel", "target"],
+        "robot_port": {{"joint_pos": "joint_pos", "joint_vel": "joint_vel", "target": "target",
+                       "error": "error", "dist": "dist", "hold": None,
+                       "last_action": "last_act", "time": None}},
+    }}
+
+
 def offline_hints(nq, nu) -> dict:
     """What the offline mutator may combine: features (size, expression over `state`)
     and reward terms (starting weight, expression, or a potential over `s`). `default`
@@ -204,13 +257,26 @@ def offline_hints(nq, nu) -> dict:
             "joint_vel": (0.01, "-jnp.sum(jnp.square(next_state.data.qvel))"),
         }},
         "default": {{"obs": ["joint_pos", "joint_vel", "target"], "reward": {{"success": 1.0}}}},
+        **robot_hints(nq),
     }}
+
+
+def success_states(reset):
+    """States from which the task succeeds within one step, and that step's action: the
+    joints at the target, at rest, and a zero action. ``limen check-task`` steps them and
+    checks that success then holds, and runs every reward term there (random actions
+    from reset may never get near it)."""
+    def build(key):
+        s = reset(key)
+        at_rest = mj.with_data(s, qpos=s.info["target_qpos"], qvel=jnp.zeros_like(s.data.qvel))
+        return at_rest, jnp.zeros(s.data.ctrl.shape, jnp.float32)
+    return build
 
 
 def make(max_steps: int = MAX_STEPS):
     model = load_model()
     nq, nu = int(model.nq), int(model.nu)
-    return mj.mujoco_task(
+    task = mj.mujoco_task(
         Reach(model), name=TASK_NAME, ctrl_dt=CTRL_DT, sim_dt=SIM_DT, max_steps=max_steps,
         keyframe=None, description="Reach a random joint pose and hold it (limen new-task).",
         state_doc=state_doc(nq, nu), default_observation=DEFAULT_OBSERVATION,
@@ -219,6 +285,8 @@ def make(max_steps: int = MAX_STEPS):
         raw_fields={{"target_qpos": (nq,), "joint_pos": (nq,), "error": (nq,), "dist": (),
                     "inside_steps": (), "step_count": ()}},
         offline=offline_hints(nq, nu), metric_size=2,
+        sensors=sensors(nq, nu), robot_observation=ROBOT_OBSERVATION,
+        sensor_messages=SENSOR_MESSAGES,
         step_success=lambda metric_sum, length, last: last[1] >= 1,  # on target now
         success=lambda metric_sum, length, last: (length >= max_steps) & (last[1] >= HOLD_STEPS),
         constants={{"SUCCESS_DIST": SUCCESS_DIST, "HOLD_STEPS": HOLD_STEPS}},
@@ -227,6 +295,7 @@ def make(max_steps: int = MAX_STEPS):
         ppo={{"gamma": 0.99, "hidden": (64, 64), "lr": 3e-3, "update_epochs": 4,
              "num_minibatches": 4}},
     )
+    return dataclasses.replace(task, success_states=success_states(task.reset))
 
 
 __getattr__ = mj.lazy_task(make)  # TASK is built on first use: listing tasks loads no model
