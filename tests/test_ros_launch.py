@@ -257,7 +257,7 @@ def test_evolve_node_refuses_a_preset_the_task_lacks_and_writes_nothing(ws, tmp_
 @pytest.mark.parametrize("yaml_name,task", [("go1.yaml", "go1-push"), ("panda.yaml", "panda-track")])
 
 def test_a_robots_parameter_file_starts_phi_on_that_robots_topics(ws, tmp_path, yaml_name, task):
-    """config/go1.yaml and config/panda.yaml (robot mode, README "Deploy on a robot"): phi
+    """config/go1.yaml and config/panda.yaml (robot mode, docs/robot.md): phi
     declares every parameter the file sets, takes its values and stays up."""
     pytest.importorskip("mujoco")
     from limen.safety.program import Interface, exported
