@@ -155,3 +155,39 @@ def test_settings_resume_is_one_rule(tmp_path):
     robust.create({**Settings(fitness="robust").__dict__, "created": "then"})
     with pytest.raises(ValueError, match="--batch trains each genome once"):
         Settings.resume(robust, {"batch": 4})
+
+
+def test_eval_lines_name_the_tasks_error():
+    from limen.core.task import load_task
+    from limen.report.display import chunk_line
+
+    event = {"stage": "full", "chunk": 2, "chunks": 4,
+             "point": {"steps": 512, "success": [0.5, 1.0], "length": [40, 60],
+                       "error": [0.04, 0.02], "run_s": 3.0}}
+    assert ", mean_dist 0.03," in chunk_line(event, "mean_dist")
+    pytest.importorskip("mujoco")
+    assert load_task("panda-track").error_name == "mean_dist"  # its tracking error, m
+
+
+def test_the_ros_evolve_nodes_parameters_are_settings_or_its_own():
+    """The ROS evolve node maps its parameters onto Settings.start by name: each is a
+    Settings field, a budget field, or one the node itself uses (named here)."""
+    import ast
+    from dataclasses import fields
+
+    from limen.core.settings import Settings
+    from limen.core.task import Budget
+
+    src = (Path(__file__).resolve().parents[1] / "ros_ws" / "src" / "limen_ros" / "limen_ros"
+           / "evolve_node.py").read_text()
+    tree = ast.parse(src)
+    declared = {e.elts[0].value for node in ast.walk(tree) if isinstance(node, ast.List)
+                for e in node.elts if isinstance(e, ast.Tuple) and len(e.elts) == 2
+                and isinstance(e.elts[0], ast.Constant) and isinstance(e.elts[0].value, str)}
+    budget_int = next(n.value for n in tree.body if isinstance(n, ast.Assign)
+                      and n.targets[0].id == "BUDGET_INT")
+    declared |= {e.value for e in budget_int.elts}
+    node_own = {"out", "resume", "parallel", "timeout_s", "reoffer_s", "rollout",
+                "model", "base_url"}  # the LLM pair goes into Settings.llm
+    known = {f.name for f in fields(Settings)} | set(Budget._fields) | node_own
+    assert declared - known == set() and {"task", "iterations", "observe"} <= declared

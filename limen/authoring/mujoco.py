@@ -109,7 +109,7 @@ def mujoco_task(hooks: Hooks, *, name: str, description: str, state_doc: str,
     return Task(
         name=name, description=description, state_doc=state_doc + DOC_END,
         reset=reset, step=step, success=success, step_success=step_success,
-        episode_error=episode_error,
+        episode_error=episode_error, error_name=error_name,
         num_actions=None, action_dim=int(model.nu), max_steps=max_steps, family="mujoco",
         simulator=(model, mjx_model), raw_fields=raw_fields,
         offline=hints_with_gamma(offline or {}, task_fields.get("ppo", {})),

@@ -62,13 +62,15 @@ def _interface_arg(value: str) -> str:
     return value if value in DEFAULTS else existing("interface file")(value)
 
 
-def print_chunks(**event) -> None:
+def print_chunks(error_name: str = "error"):
     """A line per finished chunk, flushed: a long or killed eval shows its curve so far
     (with --json, sys.stdout is stderr here)."""
     from limen.report.display import chunk_line
 
-    if (line := chunk_line(event)) is not None:
-        print(line, flush=True)
+    def say(**event) -> None:
+        if (line := chunk_line(event, error_name)) is not None:
+            print(line, flush=True)
+    return say
 
 
 def eval_request(args):
@@ -105,7 +107,7 @@ def cmd_eval(args) -> int:
         if note:
             print(f"note: {note}", flush=True)  # with --json, sys.stdout is stderr here
     try:
-        result = evaluate_one(plan, on_progress=print_chunks)
+        result = evaluate_one(plan, on_progress=print_chunks(plan.task.error_name))
     except SandboxFailure as e:
         return error(str(e), 3)
     if args.json:

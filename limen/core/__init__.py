@@ -2,6 +2,8 @@
 above them.
 
     task.py      what a task is (Task, Budget, EnvStep), how task files are found
+    interface.py an interface: φ's and R's source text
+    results.py   one candidate's evaluation result (EvalResult), typed, to and from JSON
     mode.py      observe modes: robot mode, where φ reads only the robot's sensors
     sensors.py   ``Sensor``: a robot's sensors and their error model (robot mode)
     settings.py  a run's Settings, and the one rule for resuming them

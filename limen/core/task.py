@@ -108,6 +108,7 @@ class Task:
     # unit, lower is better (Panda: mean tracking error, m). Trainers then measure the
     # eval_error curve, which moves long before a binary success does.
     episode_error: Callable | None = None
+    error_name: str = "error"  # what that distance is called in eval lines and scores
     # Robot-side support (MuJoCo tasks; None for gridworlds). A raw record is a dict of
     # NumPy arrays named as in ``raw_fields`` (name -> shape of one step).
     raw_fields: dict | None = None

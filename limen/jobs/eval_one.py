@@ -12,7 +12,7 @@ from pathlib import Path
 from limen.core.results import EvalResult
 from limen.core.task import load_task, worker_env
 from limen.jobs.evaluate import EVALUATE, EvalJob
-from limen.safety.program import Interface
+from limen.core.interface import Interface
 from limen.safety.sandbox import Limits, Worker
 
 FRESH_SEEDS = 1000  # --longer trains on key(seed + this): seeds no run of seed < 1000 used

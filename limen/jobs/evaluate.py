@@ -8,7 +8,7 @@ from dataclasses import asdict, dataclass, fields, replace
 from limen.core.archive import Archive
 from limen.core.results import EvalResult
 from limen.core.task import load_task
-from limen.safety.program import Interface
+from limen.core.interface import Interface
 from limen.safety.sandbox import Limits, Worker
 
 EVALUATE = "limen.jobs.evaluate:evaluate_job"  # what a worker runs for an EvalJob

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from limen.rosio.bags import Trajectory
-from limen.safety.program import Interface
+from limen.core.interface import Interface
 
 
 def interface_functions(task, interface: Interface):

@@ -32,7 +32,7 @@ def rollout_job(task: str, observation: str, reward: str, budget: dict, ppo: dic
     import numpy as np
 
     from limen.training.policy import load_policy
-    from limen.safety.program import Interface
+    from limen.core.interface import Interface
     from limen.jobs.rollout import rollout
     from limen.core.task import load_task
     from limen.training import cpu_linalg

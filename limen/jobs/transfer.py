@@ -50,7 +50,7 @@ def transfer_job(task: str, observation: str, reward: str, policy_dir: str, epis
                  observe: str = "sim", first_seed: int = 0, progress=None) -> dict:
     """:func:`transfer` in a sandboxed worker (the interface is untrusted code)."""
     from limen.training.policy import load_policy
-    from limen.safety.program import Interface
+    from limen.core.interface import Interface
     from limen.core.task import load_task
     from limen.training import cpu_linalg
 

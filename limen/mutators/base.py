@@ -6,7 +6,7 @@ import random
 from dataclasses import dataclass, field
 from typing import NamedTuple, Protocol
 
-from limen.safety.program import Interface
+from limen.core.interface import Interface
 from limen.core.task import Task
 
 

@@ -15,7 +15,7 @@ import random
 
 from limen.mutators import mujoco_genes, xland_genes
 from limen.mutators.base import MutationContext, Proposal
-from limen.safety.program import Interface
+from limen.core.interface import Interface
 
 LIBRARIES = {"xland": xland_genes, "mujoco": mujoco_genes}
 MIN_W, MAX_W = 1e-3, 50.0

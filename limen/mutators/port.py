@@ -17,7 +17,7 @@ import copy
 from limen.core.record import is_elite
 from limen.core.store import RunStore
 from limen.mutators.base import MutationError, Proposal
-from limen.safety.program import Interface
+from limen.core.interface import Interface
 
 
 def source_elites(run_dir: str, task_name: str, n: int) -> tuple[str, list[dict]]:

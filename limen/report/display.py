@@ -93,13 +93,14 @@ class Progress:
             self.live.stop()
 
 
-def chunk_line(d: dict) -> str | None:
-    """One line for a finished training chunk (`limen eval`), None for other events."""
+def chunk_line(d: dict, error_name: str = "error") -> str | None:
+    """One line for a finished training chunk (`limen eval`), None for other events;
+    the task's distance from success under the task's own name (``Task.error_name``)."""
     p = d.get("point")
     if not p:
         return None
     seeds = " ".join(f"{s:.2f}" for s in p["success"])
-    error = f", error {_mean(p['error']):.4g}" if "error" in p else ""
+    error = f", {error_name} {_mean(p['error']):.4g}" if "error" in p else ""
     return (f"{d['stage']} {d['chunk']}/{d['chunks']}: {p['steps']:,} steps per seed, "
             f"success {_mean(p['success']):.3f} [{seeds}], episode length "
             f"{_mean(p['length']):.0f}{error}, {p['run_s']:.0f}s of training")

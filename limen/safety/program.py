@@ -17,6 +17,7 @@ import builtins
 import math
 from dataclasses import dataclass, field
 
+from limen.core.interface import Interface  # noqa: F401 (checked here; plain data in core)
 from limen.safety import module_refs
 
 MAX_OBS_DIM = 512
@@ -56,17 +57,6 @@ class Rejected(Exception):
         super().__init__(f"[{stage}] {message}")
         self.stage = stage
         self.message = message
-
-
-@dataclass(frozen=True)
-class Interface:
-    observation: str
-    reward: str
-
-    @classmethod
-    def from_text(cls, text: str) -> "Interface":
-        """One file holding both functions (the exported form)."""
-        return cls(observation=text, reward=text)
 
 
 # ---------------------------------------------------------------- reading only

@@ -19,7 +19,7 @@ from limen.task_tools.check_hints import check_hints
 from limen.task_tools.check_programs import checked
 from limen.task_tools.check_report import TaskReport, format_report
 from limen.task_tools.check_success import check_success_path
-from limen.safety.program import Interface
+from limen.core.interface import Interface
 
 # What a task object must have before anything can be checked (limen.core.task.Task).
 REQUIRED = ("name", "state_doc", "default_observation", "default_reward", "reset", "step",

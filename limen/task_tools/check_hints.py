@@ -18,7 +18,7 @@ import re
 from limen.task_tools.check_programs import (ZERO_OBSERVATION, ZERO_REWARD, checked,
                                             checked_many, difference, values)
 from limen.mutators.offline import LIBRARIES
-from limen.safety.program import Interface
+from limen.core.interface import Interface
 
 
 def check_hints(report, task, transitions, default) -> None:

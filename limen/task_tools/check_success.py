@@ -88,7 +88,7 @@ def _check_terms_on(report, task, path) -> None:
     if not task.offline:
         return
     from limen.mutators.offline import LIBRARIES
-    from limen.safety.program import Interface
+    from limen.core.interface import Interface
     from limen.task_tools.check_hints import _term_plan
     from limen.task_tools.check_programs import ZERO_OBSERVATION, checked_many
 
