@@ -7,6 +7,8 @@ from __future__ import annotations
 import json
 import sys
 
+from limen.cli.common import error
+
 
 def add_parsers(sub) -> None:
     t = sub.add_parser("tasks", help="list the tasks, or show one (by name or .py file)")
@@ -44,8 +46,7 @@ def cmd_export(args) -> int:
     try:
         text = default_text(args.task, args.observe)
     except (ValueError, ImportError) as e:  # no such task; robot mode on a task without sensors
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return error(str(e))
     if args.out is None:
         print(text, end="")
         return 0
@@ -61,8 +62,7 @@ def cmd_new_task(args) -> int:
     try:
         path = write_task(args.name, args.kind, args.model, args.out)
     except (ValueError, FileExistsError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return error(str(e))
     print(f"wrote {path}\nnext: limen check-task {path}\n"
           f"then: limen evolve --task {path} --iterations 10 --out runs/{args.name}")
     return 0
@@ -76,8 +76,7 @@ def cmd_check_task(args) -> int:
     try:
         report = check_task(args.task)
     except TaskLoadError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return error(str(e))
     if args.json:
         print(json.dumps(report.to_dict()), file=args.json_out, flush=True)
     else:
@@ -133,8 +132,7 @@ def _show_task(name: str) -> int:
     try:
         t = load_task(name)
     except Exception as e:  # a task file may raise anything while it imports
-        print(f"error: cannot load task {name}: {type(e).__name__}: {e}", file=sys.stderr)
-        return 2
+        return error(f"cannot load task {name}: {type(e).__name__}: {e}")
     for line in _task_lines(t):
         print(line)
     print(f"check it before a run: limen check-task {name}")

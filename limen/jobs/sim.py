@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from limen.jobs.evaluate import EvalJob, evaluate_job, run_job
@@ -65,10 +66,10 @@ def rollout(payload: dict, worker: Worker, out_dir: str | None = None, on_step=N
     root = Path(out_dir or payload["run_dir"])
     cid = payload["id"]
     policy_dir = root / "policies" / cid
-    job = EvalJob.from_json(payload)
-    args = {k: getattr(job, k) for k in ("task", "observation", "reward", "budget", "ppo",
-                                         "seed", "observe")}
-    out = worker.run(ROLLOUT, {**args, "policy_dir": str(policy_dir)}, limits=_limits(payload))
+    # the evaluation's arguments, its policy kept here; a rollout never goes on to 2x
+    job = replace(EvalJob.from_json(payload).elsewhere(), policy_dir=str(policy_dir),
+                  longer=None)
+    out = worker.run(ROLLOUT, job.to_json(), limits=_limits(payload))
     if not out.ok:
         return {"ok": False, "error": out.error, "failure": out.kind}
     v = out.value
